@@ -1,0 +1,33 @@
+# Every target works on a fresh clone: it creates .venv with Python 3.12 and installs the project
+# (editable, with the test extra) when the venv is missing or pyproject.toml changed.
+
+# python3.12 from PATH, else a pyenv-installed 3.12 (this machine's pyenv shim may not select it).
+PYTHON312 ?= $(shell for p in python3.12 $(HOME)/.pyenv/versions/3.12*/bin/python3.12 /usr/bin/python3.12; do \
+	$$p -c 'import sys; assert sys.version_info[:2] == (3, 12)' >/dev/null 2>&1 && { echo $$p; break; }; done)
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+OUT ?= outputs/demo
+
+.PHONY: setup test lint demo clean-venv
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@if [ -z "$(PYTHON312)" ]; then echo "error: Python 3.12 not found (tried python3.12 and ~/.pyenv/versions/3.12*)"; exit 1; fi
+	@test -x $(PY) || $(PYTHON312) -m venv $(VENV)
+	$(PY) -m pip install -q -e '.[test]'
+	@touch $(STAMP)
+
+lint: setup
+	$(VENV)/bin/ruff check .
+
+test: setup
+	$(VENV)/bin/ruff check .
+	$(PY) -m pytest -q
+
+demo: setup
+	$(PY) -m lerobot_muvla.demo --out $(OUT)
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,64 @@
+"""``muvla-eval``: ObjectNav SR / SPL / SoftSPL / DTG of an agent on a split's pinned episodes.
+
+The last stdout line is one JSON object; per-episode rows go to --out as JSONL; progress on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from lerobot_muvla.eval.metrics import aggregate
+from lerobot_muvla.sim.episodes import load_episodes, pinned_episode_file
+
+AGENT_CHOICES = ("oracle", "random")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="muvla-eval", description=__doc__.splitlines()[0])
+    p.add_argument(
+        "--agent", choices=AGENT_CHOICES, required=True, help="which non-learned agent to evaluate"
+    )
+    p.add_argument("--split", default="val", help="split whose pinned episode file to play (default: val)")
+    p.add_argument("--episode-file", default=None, help="an explicit episode file instead of the split's")
+    p.add_argument("--episodes", type=int, default=None, help="first N episodes of the file (default: all)")
+    p.add_argument("--seed", type=int, default=0, help="agent seed (agents are deterministic given it)")
+    p.add_argument("--width", type=int, default=128)
+    p.add_argument("--height", type=int, default=128)
+    p.add_argument("--out", default=None, help="directory for episodes.jsonl and summary.json")
+    p.add_argument("--json", action="store_true", help="print only the summary JSON on stdout")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from lerobot_muvla.agents import make_agent
+    from lerobot_muvla.eval.run import evaluate, write_rows
+
+    try:
+        episodes = load_episodes(args.episode_file or pinned_episode_file(args.split))
+    except (FileNotFoundError, ValueError) as e:
+        print(f"muvla-eval: {e}", file=sys.stderr)
+        return 2
+    if args.episodes is not None:
+        if args.episodes < 1:
+            print(f"muvla-eval: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
+            return 2
+        episodes = episodes[: args.episodes]
+    agent = make_agent(args.agent, seed=args.seed)
+    rows = evaluate(agent, episodes, width=args.width, height=args.height)
+    summary = {"agent": args.agent, "split": args.split, **aggregate(rows)}
+    if args.out:
+        write_rows(args.out, rows, summary)
+    if not args.json:
+        print(
+            f"{args.agent} on {summary['n_episodes']} {args.split} episodes: SR {summary['success']:.3f}  "
+            f"SPL {summary['spl']:.3f}  SoftSPL {summary['soft_spl']:.3f}  DTG {summary['distance_to_goal']:.2f} m"
+        )
+    print(json.dumps(summary, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,60 @@
+"""The evaluation loop: an agent plays episodes in the gym env; per-episode rows come back.
+
+Agents and MUVLA checkpoints are scored by this same loop and the metrics in metrics.py, so their
+numbers are comparable.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+
+from tqdm import tqdm
+
+from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
+from lerobot_muvla.eval.metrics import aggregate
+from lerobot_muvla.sim.episodes import Episode
+
+
+def run_episode(env: ObjectNavEnv, agent, episode_index: int) -> dict:
+    """Play one episode to its end (STOP or the step limit) and return its result row."""
+    obs, info = env.reset(options={"episode_index": episode_index})
+    agent.reset(env.sim)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, _, terminated, truncated, info = env.step(agent.act(obs))
+    row = env.sim.episode_row()
+    row["agent"] = getattr(agent, "name", type(agent).__name__)
+    return row
+
+
+def evaluate(
+    agent, episodes: list[Episode], width: int = 128, height: int = 128, progress: bool = True
+) -> list[dict]:
+    env = ObjectNavEnv(episodes=episodes, width=width, height=height, render_mode=None)
+    rows = []
+    bar = tqdm(
+        range(len(episodes)), desc=f"eval {getattr(agent, 'name', 'agent')}", unit="ep", disable=not progress
+    )
+    for i in bar:
+        rows.append(run_episode(env, agent, i))
+        summary = aggregate(rows)
+        bar.set_postfix(sr=f"{summary['success']:.3f}", spl=f"{summary['spl']:.3f}")
+    return rows
+
+
+def write_rows(out_dir: str | os.PathLike, rows: Iterable[dict], summary: dict) -> None:
+    """episodes.jsonl and summary.json in out_dir, each written to a temp file then renamed."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, text in (
+        ("episodes.jsonl", "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows)),
+        ("summary.json", json.dumps(summary, indent=2, sort_keys=True) + "\n"),
+    ):
+        fd, tmp = tempfile.mkstemp(dir=out, prefix=name + ".", suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, out / name)

@@ -1,0 +1,39 @@
+import math
+
+import pytest
+
+from lerobot_muvla.eval import metrics
+
+
+def test_success_needs_stop_and_radius():
+    assert metrics.is_success(True, 0.0)
+    assert metrics.is_success(True, 0.1)
+    assert not metrics.is_success(True, 0.1001)
+    assert not metrics.is_success(False, 0.0)
+
+
+def test_spl_hand_cases():
+    assert metrics.spl(True, 5.0, 5.0) == 1.0
+    assert metrics.spl(True, 5.0, 10.0) == 0.5
+    # A path shorter than the geodesic (quantisation) is capped at 1.
+    assert metrics.spl(True, 5.0, 4.0) == 1.0
+    assert metrics.spl(False, 5.0, 5.0) == 0.0
+
+
+def test_soft_spl_hand_cases():
+    # Halfway there along an efficient path: progress 0.5, efficiency 1.
+    assert metrics.soft_spl(2.5, 5.0, 2.5) == pytest.approx(0.5)
+    # Moved away from the goal: progress floored at 0.
+    assert metrics.soft_spl(7.0, 5.0, 3.0) == 0.0
+    # Reached the goal with a path twice the geodesic.
+    assert metrics.soft_spl(0.0, 5.0, 10.0) == pytest.approx(0.5)
+
+
+def test_aggregate_means():
+    rows = [
+        {"success": 1.0, "spl": 0.8, "soft_spl": 0.9, "distance_to_goal": 0.0},
+        {"success": 0.0, "spl": 0.0, "soft_spl": 0.3, "distance_to_goal": 4.0},
+    ]
+    out = metrics.aggregate(rows)
+    assert out == {"success": 0.5, "spl": 0.4, "soft_spl": pytest.approx(0.6), "distance_to_goal": 2.0, "n_episodes": 2}
+    assert math.isnan(metrics.aggregate([])["spl"])
