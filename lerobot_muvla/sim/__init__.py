@@ -1,0 +1,1 @@
+"""The embedded ObjectNav simulator: houses, renderer, navigation, episodes (Habitat conventions)."""
