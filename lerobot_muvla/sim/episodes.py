@@ -87,7 +87,7 @@ def sample_house_episodes(
     order = rng.permutation(len(goals))
     attempts = 0
     while len(episodes) < n_episodes and attempts < 50 * n_episodes:
-        goal = goals[order[(len(episodes) + attempts) % len(goals)]]
+        goal = goals[order[len(episodes) % len(goals)]]
         attempts += 1
         field = nav.distance_field(goal)
         ok = np.isfinite(field) & (field >= MIN_START_DISTANCE) & (field <= MAX_START_DISTANCE)

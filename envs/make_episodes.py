@@ -1,0 +1,49 @@
+#!/usr/bin/env python
+"""Regenerate a pinned ObjectNav episode file, bit-identically.
+
+    python envs/make_episodes.py --split val --houses 50 --per-house 10 --seed 0 --out envs/objectnav_val.json.gz
+
+The defaults are the ones that produced the pinned files; --check compares instead of writing.
+"""
+
+import argparse
+import hashlib
+import sys
+import tempfile
+from pathlib import Path
+
+from lerobot_muvla.sim.episodes import generate_split_episodes, save_episodes
+
+PINNED = {"val": {"houses": 50, "per_house": 10, "seed": 0}}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--split", default="val")
+    p.add_argument("--houses", type=int, default=None)
+    p.add_argument("--per-house", type=int, default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--out", default=None, help="default: envs/objectnav_<split>.json.gz")
+    p.add_argument("--check", action="store_true", help="regenerate to a temp file and compare bytes with --out")
+    args = p.parse_args(argv)
+    pinned = PINNED.get(args.split, {"houses": 50, "per_house": 10, "seed": 0})
+    houses = args.houses if args.houses is not None else pinned["houses"]
+    per_house = args.per_house if args.per_house is not None else pinned["per_house"]
+    seed = args.seed if args.seed is not None else pinned["seed"]
+    out = Path(args.out or Path(__file__).parent / f"objectnav_{args.split}.json.gz")
+    episodes = generate_split_episodes(args.split, houses, per_house, seed=seed)
+    meta = {"split": args.split, "houses": houses, "episodes_per_house": per_house, "seed": seed}
+    target = Path(tempfile.mkdtemp()) / out.name if args.check else out
+    save_episodes(target, episodes, meta)
+    digest = hashlib.sha256(target.read_bytes()).hexdigest()
+    n_houses = len({e.house_seed for e in episodes})
+    print(f"{len(episodes)} episodes over {n_houses} houses -> {target} sha256 {digest}")
+    if args.check:
+        same = out.is_file() and out.read_bytes() == target.read_bytes()
+        print("identical" if same else f"DIFFERS from {out}")
+        return 0 if same else 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
