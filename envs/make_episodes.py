@@ -24,7 +24,9 @@ def main(argv=None) -> int:
     p.add_argument("--per-house", type=int, default=None)
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--out", default=None, help="default: envs/objectnav_<split>.json.gz")
-    p.add_argument("--check", action="store_true", help="regenerate to a temp file and compare bytes with --out")
+    p.add_argument(
+        "--check", action="store_true", help="regenerate to a temp file and compare bytes with --out"
+    )
     args = p.parse_args(argv)
     pinned = PINNED.get(args.split, {"houses": 50, "per_house": 10, "seed": 0})
     houses = args.houses if args.houses is not None else pinned["houses"]

@@ -41,10 +41,17 @@ def _record_episode(episode, out_dir: Path) -> dict:
         frames.append(env.render())
         done = term or trunc
     png = out_dir / "oracle_episode_topdown.png"
-    save_topdown_png(png, env.sim.world.house, path=[(x, y) for x, y, _ in env.sim.trajectory], goal_category=episode.goal)
+    save_topdown_png(
+        png, env.sim.world.house, path=[(x, y) for x, y, _ in env.sim.trajectory], goal_category=episode.goal
+    )
     video = out_dir / "oracle_episode.mp4"
     write_video(video, frames, fps=env.metadata["render_fps"])
-    return {"topdown_png": str(png), "video": str(video), "steps": len(frames) - 1, "success": info["is_success"]}
+    return {
+        "topdown_png": str(png),
+        "video": str(video),
+        "steps": len(frames) - 1,
+        "success": info["is_success"],
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,14 +81,23 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| agent  | SR    | SPL   | SoftSPL | DTG (m) |   ({len(episodes)} val episodes)")
     print("|--------|-------|-------|---------|---------|")
     for name, s in table.items():
-        print(f"| {name:<6} | {s['success']:.3f} | {s['spl']:.3f} | {s['soft_spl']:.3f}   | {s['distance_to_goal']:.2f}    |")
+        print(
+            f"| {name:<6} | {s['success']:.3f} | {s['spl']:.3f} | {s['soft_spl']:.3f}   | {s['distance_to_goal']:.2f}    |"
+        )
     print()
     print("Not built yet (the demo grows with them):")
     for item in NOT_YET_BUILT:
         print(f"  - {item}")
-    summary = {"results": table, "media": media, "out": str(out), "seconds": round(time.perf_counter() - t0, 1)}
+    summary = {
+        "results": table,
+        "media": media,
+        "out": str(out),
+        "seconds": round(time.perf_counter() - t0, 1),
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"\nOutputs in {out}/: eval_*/episodes.jsonl, {Path(media['topdown_png']).name}, {Path(media['video']).name}")
+    print(
+        f"\nOutputs in {out}/: eval_*/episodes.jsonl, {Path(media['topdown_png']).name}, {Path(media['video']).name}"
+    )
     print(json.dumps(summary))
     return 0
 

@@ -39,7 +39,14 @@ def wall_room(width: float = 8.0, depth: float = 6.0) -> House:
     h = open_room(width, depth, chair_at=(6.0, 1.0))
     wall = np.array([[3.95, 0.0, 0.0, 4.05, 4.9, WALL_H]], np.float32)
     return House(
-        h.seed, h.style, width, depth, WALL_H, h.rooms,
-        np.concatenate([h.boxes, wall]), np.append(h.box_category, STRUCTURE).astype(np.int16),
-        np.append(h.box_instance, 0).astype(np.int32), np.concatenate([h.box_color, [[90, 90, 90]]]).astype(np.uint8),
+        h.seed,
+        h.style,
+        width,
+        depth,
+        WALL_H,
+        h.rooms,
+        np.concatenate([h.boxes, wall]),
+        np.append(h.box_category, STRUCTURE).astype(np.int16),
+        np.append(h.box_instance, 0).astype(np.int32),
+        np.concatenate([h.box_color, [[90, 90, 90]]]).astype(np.uint8),
     )

@@ -60,7 +60,9 @@ def test_reset_seed_selects_episode_and_is_deterministic(episodes):
     assert a.episode == episodes[3]
 
 
-@pytest.mark.parametrize("bad", [np.array([np.nan]), np.array([4.0]), np.array([-0.6]), 7, np.array([1.0, 2.0])])
+@pytest.mark.parametrize(
+    "bad", [np.array([np.nan]), np.array([4.0]), np.array([-0.6]), 7, np.array([1.0, 2.0])]
+)
 def test_bad_actions_rejected(episodes, bad):
     env = ObjectNavEnv(episodes=episodes)
     env.reset(seed=0)
@@ -93,7 +95,7 @@ def test_lerobot_builds_vector_envs(episode_file, use_async):
     envs = cfg.create_envs(n_envs=2, use_async_envs=use_async)
     vec = envs["objectnav"][0]
     try:
-        expected = (gym.vector.AsyncVectorEnv if use_async else gym.vector.SyncVectorEnv)
+        expected = gym.vector.AsyncVectorEnv if use_async else gym.vector.SyncVectorEnv
         assert isinstance(vec, expected)
         obs, _ = vec.reset(seed=[0, 1])
         assert obs["pixels"]["rgb"].shape == (2, 128, 128, 3)
@@ -104,33 +106,65 @@ def test_lerobot_builds_vector_envs(episode_file, use_async):
         vec.close()
 
 
-class _TurnThenStop(torch.nn.Module):
-    """A scripted policy: three left turns, then STOP (never succeeds: starts are >= 1 m away)."""
+def _turn_then_stop_policy():
+    """A scripted PreTrainedPolicy: three left turns, then STOP (never succeeds: starts are >= 1 m
+    away). eval_policy insists on the PreTrainedPolicy type; the scripted policy needs no config."""
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.policies.pretrained import PreTrainedPolicy
 
-    def __init__(self):
-        super().__init__()
-        self.t = 0
+    class TurnThenStop(PreTrainedPolicy):
+        config_class = PreTrainedConfig
+        name = "turn_then_stop"
 
-    def reset(self):
-        self.t = 0
+        def __init__(self):
+            torch.nn.Module.__init__(self)
+            self.anchor = torch.nn.Parameter(torch.zeros(1))  # eval reads the device off a parameter
+            self.t = 0
 
-    def select_action(self, batch):
-        self.t += 1
-        b = batch["observation.state"].shape[0]
-        return torch.full((b, 1), 2.0 if self.t <= 3 else 0.0)
+        def reset(self):
+            self.t = 0
+
+        def select_action(self, batch, **kwargs):
+            self.t += 1
+            b = batch["observation.state"].shape[0]
+            return torch.full((b, 1), 2.0 if self.t <= 3 else 0.0)
+
+        def get_optim_params(self):
+            return self.parameters()
+
+        def forward(self, batch):
+            raise NotImplementedError("scripted policy: nothing to train")
+
+        def predict_action_chunk(self, batch, **kwargs):
+            return self.select_action(batch)[:, None]
+
+    return TurnThenStop()
 
 
 def test_lerobot_eval_policy_runs_on_objectnav(episode_file, tmp_path):
     from lerobot.processor import PolicyProcessorPipeline
+    from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
     from lerobot.scripts.lerobot_eval import eval_policy
 
     cfg = ObjectNavEnvConfig(episode_file=episode_file)
+    env_pre, env_post = cfg.get_env_processors()
     vec = cfg.create_envs(n_envs=2)["objectnav"][0]
-    ident = PolicyProcessorPipeline(steps=[])
+    pre = PolicyProcessorPipeline(steps=[])
+    post = PolicyProcessorPipeline(
+        steps=[], to_transition=policy_action_to_transition, to_output=transition_to_policy_action
+    )
     try:
         info = eval_policy(
-            vec, _TurnThenStop(), ident, ident, ident, ident, n_episodes=4,
-            max_episodes_rendered=1, videos_dir=tmp_path, start_seed=0,
+            vec,
+            _turn_then_stop_policy(),
+            env_pre,
+            env_post,
+            pre,
+            post,
+            n_episodes=4,
+            max_episodes_rendered=1,
+            videos_dir=tmp_path,
+            start_seed=0,
         )
     finally:
         vec.close()

@@ -47,13 +47,17 @@ def test_pinned_val_file_integrity(val_episodes):
     for e in val_episodes[::10]:
         nav = load_world(e.house_seed, e.style).nav
         assert nav.is_navigable(e.start_x, e.start_y), e.episode_id
-        assert nav.geodesic_distance(e.start_x, e.start_y, e.goal) == pytest.approx(e.geodesic_distance, abs=1e-3)
+        assert nav.geodesic_distance(e.start_x, e.start_y, e.goal) == pytest.approx(
+            e.geodesic_distance, abs=1e-3
+        )
 
 
 def test_pinned_val_file_regenerates_bit_identically():
     out = subprocess.run(
         [sys.executable, str(ROOT / "envs" / "make_episodes.py"), "--split", "val", "--check"],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert out.returncode == 0, out.stdout + out.stderr
     assert "identical" in out.stdout

@@ -35,5 +35,11 @@ def test_aggregate_means():
         {"success": 0.0, "spl": 0.0, "soft_spl": 0.3, "distance_to_goal": 4.0},
     ]
     out = metrics.aggregate(rows)
-    assert out == {"success": 0.5, "spl": 0.4, "soft_spl": pytest.approx(0.6), "distance_to_goal": 2.0, "n_episodes": 2}
+    assert out == {
+        "success": 0.5,
+        "spl": 0.4,
+        "soft_spl": pytest.approx(0.6),
+        "distance_to_goal": 2.0,
+        "n_episodes": 2,
+    }
     assert math.isnan(metrics.aggregate([])["spl"])

@@ -31,7 +31,9 @@ def episode_topdown(sim) -> np.ndarray:
     img[nav.interior] = FLOOR
     img[nav.occupied & nav.interior] = OBSTACLE
     img[nav.view_points(sim.episode.goal)] = VIEW_POINTS
-    goal = footprint_mask(sim.world.house, 0.0, AGENT_HEIGHT, nav.cell, categories=[CATEGORY_INDEX[sim.episode.goal]])
+    goal = footprint_mask(
+        sim.world.house, 0.0, AGENT_HEIGHT, nav.cell, categories=[CATEGORY_INDEX[sim.episode.goal]]
+    )
     img[goal] = GOAL
     return img[::-1].copy()  # row 0 = north
 

@@ -1,7 +1,8 @@
 """ObjectNav episodes: generation by Habitat's rules, splits, and pinned episode files.
 
 Rules (Habitat ObjectNav): the start is navigable, the goal category has a reachable view point,
-and the geodesic start distance lies in [1, 30] m. Episode files are gzip'd JSON like Habitat's
+and the geodesic start distance lies in [1, 30] m; like Habitat, a start is kept only when a
+shortest-path follower (our lattice A*) can actually get from it to the goal. Episode files are gzip'd JSON like Habitat's
 ``*.json.gz``, written with a fixed gzip header so regeneration is bit-identical.
 """
 
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_muvla.constants import CATEGORY_INDEX, GOAL_CATEGORIES
+from lerobot_muvla.constants import CATEGORY_INDEX, GOAL_CATEGORIES, SUCCESS_DISTANCE
 
 # House seeds per split and style: ranges never overlap, so no val house is ever trained on.
 SPLIT_SEED_RANGES: dict[str, tuple[int, int]] = {
@@ -76,7 +77,8 @@ def sample_house_episodes(
     house_seed: int, style: str, n_episodes: int, rng: np.random.Generator, id_prefix: str = ""
 ) -> list[Episode]:
     """Episodes in one house: goals cycle over the goal categories the house can offer."""
-    from lerobot_muvla.sim.world import load_world  # local: keeps this module light for file IO
+    from lerobot_muvla.sim.lattice_planner import plan_actions  # local: keeps file IO light
+    from lerobot_muvla.sim.world import load_world
 
     world = load_world(house_seed, style)
     nav = world.nav
@@ -97,6 +99,9 @@ def sample_house_episodes(
         r, c = np.unravel_index(cells[rng.integers(len(cells))], field.shape)
         x, y = (c + 0.5) * nav.cell, (r + 0.5) * nav.cell
         yaw = float(rng.uniform(-math.pi, math.pi))
+        # Grid-connected is not enough: the agent's 0.25 m moves must be able to get there.
+        if plan_actions(nav, goal, x, y, yaw, SUCCESS_DISTANCE / 2) is None:
+            continue
         episodes.append(
             Episode(
                 episode_id=f"{id_prefix}{house_seed}_{len(episodes)}",
