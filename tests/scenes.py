@@ -34,9 +34,9 @@ def open_room(width: float = 8.0, depth: float = 6.0, chair_at: tuple[float, flo
     return _house([Room("living_room", t, t, width - t, depth - t)], walls + [chair], cats, width, depth)
 
 
-def wall_room(width: float = 8.0, depth: float = 6.0) -> House:
+def wall_room(width: float = 8.0, depth: float = 6.0, chair_at: tuple[float, float] = (6.0, 1.0)) -> House:
     """The open room split by a wall at x = 4 with a 1 m gap at the top (y in [4.9, 5.9])."""
-    h = open_room(width, depth, chair_at=(6.0, 1.0))
+    h = open_room(width, depth, chair_at=chair_at)
     wall = np.array([[3.95, 0.0, 0.0, 4.05, 4.9, WALL_H]], np.float32)
     return House(
         h.seed,

@@ -48,6 +48,18 @@ def test_geodesic_goes_around_a_wall():
     assert d > 2.5 * straight
 
 
+def test_view_points_need_line_of_sight():
+    # Chair 0.25 m east of the wall (x = 4.05): cells west of the wall lie within 1 m but cannot see it.
+    nav = NavGrid(wall_room(chair_at=(4.5, 1.0)))
+    vp = nav.view_points("chair")
+    r = nav.cell_of(4.5, 1.0)[0]
+    west = vp[r, : nav.cell_of(3.95, 1.0)[1]]
+    east = vp[r, nav.cell_of(4.05, 1.0)[1] :]
+    assert not west.any()
+    assert east.any()
+    assert nav.navigable[r, nav.cell_of(3.6, 1.0)[1]]  # the west cell is free floor, just not a view point
+
+
 def test_distance_field_is_cached_and_inf_for_missing_category():
     nav = NavGrid(open_room())
     assert nav.distance_field("chair") is nav.distance_field("chair")

@@ -17,11 +17,12 @@ from scipy import ndimage
 from lerobot_muvla.constants import (
     AGENT_HEIGHT,
     AGENT_RADIUS,
+    CAMERA_HEIGHT,
     CATEGORY_INDEX,
     CELL_SIZE,
     VIEW_POINT_RADIUS,
 )
-from lerobot_muvla.sim.scene import House, footprint_mask, interior_mask
+from lerobot_muvla.sim.scene import STRUCTURE, House, footprint_mask, interior_mask
 
 UNREACHABLE = math.inf
 
@@ -49,6 +50,7 @@ class NavGrid:
         self.navigable = (free_dist >= agent_radius) & self.interior
         self._fields: dict[int, np.ndarray] = {}
         self._view_points: dict[int, np.ndarray] = {}
+        self._blockers: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -67,7 +69,9 @@ class NavGrid:
         return segment_free(self.navigable, x0, y0, x1, y1, self.cell)
 
     def view_points(self, category: str | int) -> np.ndarray:
-        """Bool grid: navigable cells within VIEW_POINT_RADIUS of any instance of the category."""
+        """Bool grid: navigable cells within VIEW_POINT_RADIUS of an instance of the category, from
+        which that instance is in line of sight (Habitat keeps only view points that see the object;
+        without this, cells behind a wall would count and a success would not need the goal's room)."""
         cat = CATEGORY_INDEX[category] if isinstance(category, str) else int(category)
         if cat not in self._view_points:
             goal_cells = footprint_mask(
@@ -76,9 +80,19 @@ class NavGrid:
             if not goal_cells.any():
                 self._view_points[cat] = np.zeros(self.shape, bool)
             else:
-                dist = ndimage.distance_transform_edt(~goal_cells) * self.cell
-                self._view_points[cat] = self.navigable & (dist <= VIEW_POINT_RADIUS)
+                dist, (near_r, near_c) = ndimage.distance_transform_edt(~goal_cells, return_indices=True)
+                near = self.navigable & (dist * self.cell <= VIEW_POINT_RADIUS)
+                self._view_points[cat] = _in_line_of_sight(near, near_r, near_c, self.view_blockers)
         return self._view_points[cat]
+
+    @property
+    def view_blockers(self) -> np.ndarray:
+        """Cells of structure (walls, wardrobes) that rise above the camera and so block the view."""
+        if self._blockers is None:
+            self._blockers = footprint_mask(
+                self.house, CAMERA_HEIGHT, self.house.wall_height, self.cell, categories=np.array([STRUCTURE])
+            )
+        return self._blockers
 
     def distance_field(self, category: str | int) -> np.ndarray:
         """Geodesic distance (m) from every cell to the category's nearest view point; inf if none.
@@ -101,6 +115,29 @@ class NavGrid:
         # The field is sampled at cell centres (5 cm): a point takes its cell's value, so standing in
         # a view-point cell reads 0, like standing on a Habitat view point.
         return float(field[r, c])
+
+
+@njit(cache=True)
+def _in_line_of_sight(candidates, target_r, target_c, blockers) -> np.ndarray:
+    """candidates that see their target cell: no blocker cell on the straight line between them."""
+    rows, cols = candidates.shape
+    out = np.zeros((rows, cols), np.bool_)
+    for r in range(rows):
+        for c in range(cols):
+            if not candidates[r, c]:
+                continue
+            tr, tc = target_r[r, c], target_c[r, c]
+            n = max(abs(tr - r), abs(tc - c)) * 2 + 1
+            visible = True
+            for i in range(n + 1):
+                t = i / n
+                rr = int(math.floor(r + 0.5 + (tr - r) * t))
+                cc = int(math.floor(c + 0.5 + (tc - c) * t))
+                if blockers[rr, cc]:
+                    visible = False
+                    break
+            out[r, c] = visible
+    return out
 
 
 @njit(cache=True)
