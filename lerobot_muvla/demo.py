@@ -75,7 +75,8 @@ def main(argv: list[str] | None = None) -> int:
         table[name] = {"agent": name, **aggregate(rows)}
         write_rows(out / f"eval_{name}", rows, table[name])
     print("[2/2] recording an oracle episode (top-down picture and video)")
-    media = _record_episode(episodes[0], out)
+    longest = max(episodes, key=lambda e: e.geodesic_distance)  # the most to look at
+    media = _record_episode(longest, out)
 
     print()
     print(f"| agent  | SR    | SPL   | SoftSPL | DTG (m) |   ({len(episodes)} val episodes)")
