@@ -1,0 +1,158 @@
+"""Egocentric map image: the model's view of the semantic map (paper: "enlarging and rotating the
+semantic maps so that the arrow indicating the agent's current position always points upwards").
+
+A square crop of ``crop_m`` metres (default 8 m: 4 m ahead, behind, left and right of the agent)
+centred on the agent, rotated so that the heading points up (left of the agent = left of the image),
+resampled to ``size`` x ``size`` RGB uint8 with the fixed palette (palette.py), the agent drawn as an
+arrow at the centre pointing up. Each output pixel takes the highest-priority label among
+``supersample``² samples, so that one-cell walls and objects survive the down-sampling (8 m / 128 px
+= 6.25 cm per pixel, cells are 5 cm). Outside the global map counts as unexplored.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from lerobot_muvla.constants import CELL_SIZE
+from lerobot_muvla.mapping.palette import AGENT_COLOR, PALETTE
+from lerobot_muvla.mapping.projection import label_layer
+
+DEFAULT_CROP_M = 8.0
+DEFAULT_IMAGE_SIZE = 128
+
+
+@njit(cache=True)
+def _render(labels, x, y, yaw, crop_m, cell, supersample, palette, arrow, arrow_color, out):
+    size = out.shape[0]
+    m = labels.shape[0]
+    half = m // 2
+    mpp = crop_m / size
+    c = math.cos(yaw)
+    s = math.sin(yaw)
+    # Continuous grid coordinates (col, row) are affine in the image coordinates (u right, v down):
+    # forward = -(v - centre) * mpp, left = -(u - centre) * mpp.
+    k = mpp / cell
+    gc_u, gr_u = s * k, -c * k  # d(col)/du, d(row)/du
+    gc_v, gr_v = -c * k, -s * k  # d(col)/dv, d(row)/dv
+    centre = size * 0.5
+    gc0 = x / cell + half - centre * (gc_u + gc_v)
+    gr0 = y / cell + half - centre * (gr_u + gr_v)
+    step = 1.0 / supersample
+    for v in range(size):
+        for u in range(size):
+            if arrow[v, u]:
+                out[v, u, 0] = arrow_color[0]
+                out[v, u, 1] = arrow_color[1]
+                out[v, u, 2] = arrow_color[2]
+                continue
+            best = 0
+            for a in range(supersample):
+                vv = v + (a + 0.5) * step
+                for b in range(supersample):
+                    uu = u + (b + 0.5) * step
+                    # The 2 x 2 cells whose centres surround the sample: a one-cell wall drawn as
+                    # an 8-connected staircase then shows without gaps at any rotation.
+                    gc = gc0 + uu * gc_u + vv * gc_v - 0.5
+                    gr = gr0 + uu * gr_u + vv * gr_v - 0.5
+                    if gc >= -1.0 and gr >= -1.0:
+                        col0 = int(gc + 1.0) - 1
+                        row0 = int(gr + 1.0) - 1
+                        for row in range(max(row0, 0), min(row0 + 2, m)):
+                            for col in range(max(col0, 0), min(col0 + 2, m)):
+                                code = labels[row, col]
+                                if code > best:
+                                    best = code
+            out[v, u, 0] = palette[best, 0]
+            out[v, u, 1] = palette[best, 1]
+            out[v, u, 2] = palette[best, 2]
+
+
+def arrow_mask(size: int, length_px: float | None = None) -> np.ndarray:
+    """(size, size) bool: a triangle centred in the image, tip up."""
+    import cv2
+
+    length = max(5.0, size / 14.0) if length_px is None else float(length_px)
+    c = size / 2.0
+    pts = np.array(
+        [[c, c - 0.6 * length], [c - 0.4 * length, c + 0.4 * length], [c + 0.4 * length, c + 0.4 * length]]
+    )
+    mask = np.zeros((size, size), np.uint8)
+    cv2.fillPoly(mask, [np.round(pts * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
+    return mask.astype(bool)
+
+
+class EgoMapRenderer:
+    """Renders egocentric map images from a mapper's label layer (or from any map)."""
+
+    def __init__(
+        self,
+        crop_m: float = DEFAULT_CROP_M,
+        size: int = DEFAULT_IMAGE_SIZE,
+        cell_size: float = CELL_SIZE,
+        supersample: int = 1,
+        draw_agent: bool = True,
+    ):
+        if crop_m <= 0 or size < 8 or supersample < 1:
+            raise ValueError(
+                f"need crop_m > 0, size >= 8, supersample >= 1; got {crop_m}, {size}, {supersample}"
+            )
+        self.crop_m = float(crop_m)
+        self.size = int(size)
+        self.cell_size = float(cell_size)
+        self.supersample = int(supersample)
+        self.palette = PALETTE.copy()
+        self.arrow = arrow_mask(self.size) if draw_agent else np.zeros((self.size, self.size), bool)
+        self.arrow_color = np.array(AGENT_COLOR, np.uint8)
+
+    @property
+    def metres_per_pixel(self) -> float:
+        return self.crop_m / self.size
+
+    def render_labels(
+        self, labels: np.ndarray, pose: np.ndarray, out: np.ndarray | None = None
+    ) -> np.ndarray:
+        """labels (M, M) uint8 drawing labels, pose (3,) episode frame -> (size, size, 3) uint8."""
+        labels = np.asarray(labels)
+        if labels.ndim != 2 or labels.shape[0] != labels.shape[1]:
+            raise ValueError(f"labels must be a square (M, M) array, got shape {labels.shape}")
+        pose = np.asarray(pose, np.float64).ravel()
+        if pose.shape != (3,):
+            raise ValueError(f"pose must be (x, y, yaw) of length 3, got shape {np.shape(pose)}")
+        if out is None:
+            out = np.empty((self.size, self.size, 3), np.uint8)
+        _render(
+            np.ascontiguousarray(labels, np.uint8),
+            pose[0],
+            pose[1],
+            pose[2],
+            self.crop_m,
+            self.cell_size,
+            self.supersample,
+            self.palette,
+            self.arrow,
+            self.arrow_color,
+            out,
+        )
+        return out
+
+    def render_map(
+        self, semantic_map: np.ndarray, pose: np.ndarray, visited: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Same image from a (K, M, M) map and optional (M, M) visited layer (slower: builds labels)."""
+        semantic_map = np.asarray(semantic_map)
+        if visited is None:
+            visited = np.zeros(semantic_map.shape[1:], np.uint8)
+        return self.render_labels(label_layer(semantic_map, np.asarray(visited)), pose)
+
+    def __call__(self, mapper, env_ids=None) -> np.ndarray:
+        """(B, size, size, 3) images of a SemanticMapper's environments at their latest poses."""
+        envs = mapper._env_list(env_ids)
+        out = np.empty((len(envs), self.size, self.size, 3), np.uint8)
+        for i, b in enumerate(envs):
+            traj = mapper._poses[b]
+            pose = traj[-1] if traj else (0.0, 0.0, 0.0)
+            self.render_labels(mapper.labels[b], np.asarray(pose), out[i])
+        return out

@@ -1,0 +1,103 @@
+"""Figures for docs/mapping.md: the palette legend, a strip of egocentric map images along an
+oracle-like (shortest-path) episode, and a top-down comparison of a global map with the ground truth.
+
+    python -m lerobot_muvla.mapping.figures --out docs/images [--house 0] [--every 25]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from lerobot_muvla.mapping.accuracy import evaluate_episode
+from lerobot_muvla.mapping.egomap import EgoMapRenderer
+from lerobot_muvla.mapping.grid import world_to_episode
+from lerobot_muvla.mapping.mapper import SemanticMapper
+from lerobot_muvla.mapping.palette import legend_image
+from lerobot_muvla.mapping.trajectories import goal_directed_walk
+
+
+def _save_png(path: Path, rgb: np.ndarray) -> None:
+    """Write atomically (temp file, then rename)."""
+    tmp = path.with_suffix(".tmp.png")
+    if not cv2.imwrite(str(tmp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
+        raise OSError(f"could not write {tmp}")
+    os.replace(tmp, path)
+
+
+def _label(tile: np.ndarray, text: str) -> np.ndarray:
+    out = tile.copy()
+    cv2.putText(out, text, (3, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (0, 0, 0), 2, cv2.LINE_AA)
+    cv2.putText(out, text, (3, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (255, 255, 255), 1, cv2.LINE_AA)
+    return out
+
+
+def episode_strip(house_seed: int = 0, every: int = 25, image_size: int = 128) -> np.ndarray:
+    """Two rows (RGB view over the egocentric map image) every ``every`` steps of a shortest-path walk."""
+    from lerobot_muvla.sim.houses import generate_house
+    from lerobot_muvla.sim.render import Renderer
+
+    house = generate_house(house_seed)
+    poses, _ = goal_directed_walk(house, seed=house_seed, legs=3)
+    renderer = Renderer(house, width=image_size, height=image_size)
+    ex, ey, eyaw = world_to_episode(poses[:, 0], poses[:, 1], poses[:, 2], tuple(poses[0]))
+    mapper = SemanticMapper(1, image_height=image_size, image_width=image_size)
+    ego = EgoMapRenderer(size=image_size)
+    columns = []
+    for t, pw in enumerate(poses):
+        rgb, depth, sem = renderer.render(*pw)
+        mapper.update(depth, sem, (ex[t], ey[t], eyaw[t]))
+        if t % every == 0 or t == len(poses) - 1:
+            tile = ego(mapper)[0]
+            columns.append(
+                np.vstack([_label(rgb, f"t={t}"), np.full((2, image_size, 3), 255, np.uint8), tile])
+            )
+    gap = np.full((columns[0].shape[0], 2, 3), 255, np.uint8)
+    return np.hstack([c for col in columns for c in (col, gap)][:-1])
+
+
+def topdown_comparison(house_seed: int = 0, scale: int = 2) -> np.ndarray:
+    """Global map beside the ground truth of the same episode (map frame, +y down)."""
+    from lerobot_muvla.sim.houses import generate_house
+
+    house = generate_house(house_seed)
+    poses, _ = goal_directed_walk(house, seed=house_seed, legs=3)
+    r = evaluate_episode(house, poses)
+    m, gt, vis = r["mapper"], r["ground_truth"], r["visible"]
+    ego = EgoMapRenderer()
+    pred = ego.palette[m.labels[0]]
+    truth = np.full(pred.shape, 255, np.uint8)
+    truth[vis] = ego.palette[1]
+    truth[gt.obstacle] = (200, 200, 200)
+    truth[gt.obstacle & r["surfaces_seen"]] = ego.palette[3]
+    for c in range(gt.categories.shape[0]):
+        truth[gt.categories[c] & r["surfaces_seen"]] = ego.palette[4 + c]
+    rows, cols = np.nonzero(vis | (m.map[0, 0] > 0))
+    sl = (slice(max(rows.min() - 10, 0), rows.max() + 10), slice(max(cols.min() - 10, 0), cols.max() + 10))
+    a, b = pred[sl], truth[sl]
+    a = np.kron(a, np.ones((scale, scale, 1), np.uint8))
+    b = np.kron(b, np.ones((scale, scale, 1), np.uint8))
+    a, b = _label(a, "mapper"), _label(b, "ground truth (seen)")
+    return np.hstack([a, np.full((a.shape[0], 6, 3), 255, np.uint8), b])
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="docs/images")
+    parser.add_argument("--house", type=int, default=0)
+    parser.add_argument("--every", type=int, default=25)
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    _save_png(out / "mapping_legend.png", legend_image())
+    _save_png(out / "mapping_strip.png", episode_strip(args.house, args.every))
+    _save_png(out / "mapping_topdown.png", topdown_comparison(args.house))
+    print(f"wrote mapping_legend.png, mapping_strip.png, mapping_topdown.png to {out}")
+
+
+if __name__ == "__main__":
+    main()

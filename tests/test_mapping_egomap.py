@@ -1,0 +1,106 @@
+"""Egocentric map image: heading up, left stays left, palette, arrow, sizes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from lerobot_muvla.constants import CATEGORY_INDEX
+from lerobot_muvla.mapping import (
+    CH_CATEGORY0,
+    CH_EXPLORED,
+    CH_OBSTACLE,
+    NUM_CHANNELS,
+    PALETTE,
+    EgoMapRenderer,
+)
+from lerobot_muvla.mapping.egomap import arrow_mask
+from lerobot_muvla.mapping.palette import AGENT_COLOR, CATEGORY_COLORS, legend_image
+
+M = 480
+
+
+def map_with_object(pose, forward, left, category="chair", half_size=2):
+    """A (K, M, M) map, explored around the agent, one square object at (forward, left) of the pose."""
+    x, y, yaw = pose
+    grid = np.zeros((NUM_CHANNELS, M, M), np.uint8)
+    grid[CH_EXPLORED, 200:280, 200:280] = 1  # 2 m around the origin
+    ox = x + forward * math.cos(yaw) - left * math.sin(yaw)
+    oy = y + forward * math.sin(yaw) + left * math.cos(yaw)
+    r, c = int(math.floor(oy / 0.05)) + M // 2, int(math.floor(ox / 0.05)) + M // 2
+    sl = (slice(r - half_size, r + half_size + 1), slice(c - half_size, c + half_size + 1))
+    grid[CH_OBSTACLE][sl] = 1
+    grid[CH_CATEGORY0 + CATEGORY_INDEX[category]][sl] = 1
+    return grid
+
+
+def colour_centroid(img, colour):
+    mask = np.all(img == np.array(colour, np.uint8), axis=-1)
+    rows, cols = np.nonzero(mask)
+    assert len(rows) > 0, "colour not found in the image"
+    return rows.mean(), cols.mean()
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.5, math.pi / 2, 2.3, math.pi, -2.0, -0.8])
+def test_object_ahead_is_at_the_top_for_any_heading(yaw):
+    pose = (0.4, -0.3, yaw)
+    ego = EgoMapRenderer()  # 8 m crop, 128 px: 16 px per metre
+    img = ego.render_map(map_with_object(pose, 2.0, 0.0), pose)
+    row, col = colour_centroid(img, CATEGORY_COLORS["chair"])
+    assert col == pytest.approx(64, abs=1.5)
+    assert row == pytest.approx(64 - 2.0 * 16, abs=1.5)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 1.0, -2.5])
+def test_left_stays_left(yaw):
+    pose = (0.0, 0.0, yaw)
+    img = EgoMapRenderer().render_map(map_with_object(pose, 0.0, 1.5, "bed"), pose)
+    row, col = colour_centroid(img, CATEGORY_COLORS["bed"])
+    assert row == pytest.approx(64, abs=1.5) and col == pytest.approx(64 - 1.5 * 16, abs=1.5)
+
+
+def test_arrow_palette_and_unexplored():
+    pose = (0.0, 0.0, 0.3)
+    grid = map_with_object(pose, 2.0, 0.0)
+    img = EgoMapRenderer().render_map(grid, pose)
+    assert img.shape == (128, 128, 3) and img.dtype == np.uint8
+    arrow = np.all(img == np.array(AGENT_COLOR, np.uint8), axis=-1)
+    rows, cols = np.nonzero(arrow)
+    assert arrow.sum() > 10 and abs(cols.mean() - 64) < 1 and abs(rows.mean() - 64) < 3
+    # The tip points up: the arrow is narrower in its top rows than in its bottom rows.
+    widths = [np.count_nonzero(arrow[r]) for r in range(rows.min(), rows.max() + 1)]
+    assert widths[0] < widths[-1]
+    # Beyond the explored square (2 m around the origin) is unexplored.
+    assert tuple(img[0, 0]) == tuple(PALETTE[0]) and tuple(img[5, 64]) == tuple(PALETTE[0])
+    assert tuple(img[80, 64]) == tuple(PALETTE[1])
+
+
+def test_palette_colours_are_distinct():
+    colours = np.vstack([PALETTE, np.array(AGENT_COLOR, np.uint8)[None]]).astype(int)
+    d = np.abs(colours[:, None, :] - colours[None, :, :]).sum(-1)
+    np.fill_diagonal(d, 999)
+    assert d.min() >= 60
+
+
+def test_mapper_renderer_matches_map_renderer_and_sizes():
+    from lerobot_muvla.mapping import SemanticMapper
+
+    mapper = SemanticMapper(2)
+    depth = np.full((2, 128, 128), 2.02, np.float32)
+    sem = np.zeros((2, 128, 128), np.uint8)
+    sem[:, 40:90, 60:70] = 4
+    mapper.update(depth, sem, np.array([[0, 0, 0.2], [1, 1, -1.0]]))
+    ego = EgoMapRenderer(crop_m=6.0, size=96)
+    imgs = ego(mapper)
+    assert imgs.shape == (2, 96, 96, 3)
+    for b in range(2):
+        direct = ego.render_map(mapper.map[b], mapper.trajectory(b)[-1], mapper.visited[b])
+        assert np.array_equal(imgs[b], direct)
+    assert arrow_mask(96).sum() > 10
+    with pytest.raises(ValueError, match="pose must be"):
+        ego.render_labels(mapper.labels[0], (0, 0))
+
+
+def test_legend_image():
+    img = legend_image()
+    assert img.ndim == 3 and img.shape[2] == 3 and img.shape[0] > 19 * 18
