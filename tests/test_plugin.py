@@ -39,10 +39,23 @@ def test_import_is_light():
         t = time.perf_counter()
         import lerobot_muvla
         dt = time.perf_counter() - t
-        heavy = sorted(m for m in sys.modules if m.startswith(("lerobot_muvla.model", "lerobot_muvla.modeling",
-                       "lerobot_muvla.sim.render", "lerobot_muvla.mapping")))
+        heavy = sorted(m for m in sys.modules if m.split(".")[0] in ("lerobot", "torch", "transformers")
+                       or m.startswith(("lerobot_muvla.model", "lerobot_muvla.modeling", "lerobot_muvla.sim")))
         print(json.dumps({"seconds": dt, "heavy": heavy}))
         """
     )
     print(f"import lerobot_muvla: {res['seconds']:.2f} s")
     assert res["heavy"] == []
+
+
+def test_register_by_hand():
+    res = _run(
+        """
+        import json
+        import lerobot_muvla
+        lerobot_muvla.register_with_lerobot()
+        from lerobot.envs.configs import EnvConfig
+        print(json.dumps({"objectnav": "objectnav" in EnvConfig.get_known_choices()}))
+        """
+    )
+    assert res == {"objectnav": True}
