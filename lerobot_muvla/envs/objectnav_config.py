@@ -19,7 +19,7 @@ class ObjectNavEnvConfig(EnvConfig):
 
     split: which pinned episode file under envs/ to play (objectnav_<split>.json.gz).
     episode_file: an explicit episode file instead of the split's pinned one.
-    width, height: sensor resolution (RGB, depth and semantic), 32..640.
+    width, height: sensor resolution (RGB, depth and semantic), 64..640 each, at most 640x480.
     episode_length: step limit (Habitat: 500).
     render_size: height in pixels of the frames render() returns for eval videos.
     Episodes: reset(seed=s) plays episode s mod N, so eval's consecutive seeds walk the file in order.

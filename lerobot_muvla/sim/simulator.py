@@ -48,8 +48,10 @@ class SensorConfig:
     def __post_init__(self) -> None:
         for name in ("width", "height"):
             v = getattr(self, name)
-            if not isinstance(v, int) or not 32 <= v <= 640:
-                raise ValueError(f"sensor {name}={v!r} must be an int in [32, 640]")
+            if not isinstance(v, int) or not 64 <= v <= 640:
+                raise ValueError(f"sensor {name}={v!r} must be an int in [64, 640]")
+        if self.width * self.height > 640 * 480:
+            raise ValueError(f"sensor size {self.width}x{self.height} exceeds 640x480 pixels")
         if not 0 < self.min_depth < self.max_depth:
             raise ValueError(f"need 0 < min_depth < max_depth, got {self.min_depth}, {self.max_depth}")
 

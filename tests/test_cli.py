@@ -1,0 +1,42 @@
+"""The command-line tools: muvla-eval's JSON contract and muvla-bench's honest subcommand list."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from lerobot_muvla.bench.cli import build_parser as bench_parser
+from lerobot_muvla.eval.cli import main as eval_main
+
+
+def test_muvla_eval_json_and_rows(tmp_path, capsys):
+    assert eval_main(["--agent", "oracle", "--episodes", "3", "--json", "--out", str(tmp_path)]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    summary = json.loads(last)
+    assert summary["n_episodes"] == 3 and summary["agent"] == "oracle"
+    assert {"success", "spl", "soft_spl", "distance_to_goal"} <= set(summary)
+    assert summary["success"] == 1.0
+    rows = [json.loads(line) for line in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    assert len(rows) == 3 and all(r["success"] == 1.0 for r in rows)
+    assert json.loads((tmp_path / "summary.json").read_text()) == summary
+
+
+def test_muvla_eval_bad_input_is_a_clear_error(tmp_path, capsys):
+    assert eval_main(["--agent", "oracle", "--episode-file", str(tmp_path / "missing.json.gz")]) == 2
+    assert "missing.json.gz" in capsys.readouterr().err
+    assert eval_main(["--agent", "oracle", "--episodes", "0"]) == 2
+    with pytest.raises(SystemExit):
+        eval_main(["--agent", "walker"])
+
+
+def test_muvla_bench_lists_its_subcommands():
+    help_text = bench_parser().format_help()
+    assert "sim" in help_text and "mapping" in help_text
+    out = subprocess.run(
+        [sys.executable, "-m", "lerobot_muvla.bench.cli", "nonsense"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode != 0 and "invalid choice" in out.stderr and "sim" in out.stderr
