@@ -34,7 +34,9 @@ def register_agent(name: str):
 
 def make_agent(name: str, seed: int = 0, **kwargs) -> Agent:
     """Build a registered agent by name; deterministic given the seed."""
-    import lerobot_muvla.agents.oracle  # noqa: F401  (registers)
+    import lerobot_muvla.agents.fbe  # noqa: F401  (registers)
+    import lerobot_muvla.agents.l3mvn  # noqa: F401
+    import lerobot_muvla.agents.oracle  # noqa: F401
     import lerobot_muvla.agents.random_agent  # noqa: F401
 
     if name not in AGENTS:

@@ -19,9 +19,33 @@ def _mapping(args) -> dict:
     return run_mapping_benchmark()
 
 
+def _agents(args) -> dict:
+    from lerobot_muvla.bench.agents_bench import run_agents_benchmark
+
+    return run_agents_benchmark(seconds=args.seconds)
+
+
+def _data(args) -> dict:
+    from lerobot_muvla.data.bench import run_data_benchmark
+
+    return run_data_benchmark()
+
+
+def _policy(args) -> dict:
+    from lerobot_muvla.bench.policy_bench import run_policy_benchmark
+
+    return run_policy_benchmark(seconds=args.seconds)
+
+
 SUBCOMMANDS = {
     "sim": (_sim, "simulator: steps_per_s, render_fps_128, render_fps_640x480, reset_ms"),
     "mapping": (_mapping, "semantic map: update_ms, egomap_ms, obstacle_iou, explored_iou, category_recall"),
+    "agents": (_agents, "non-learned agents: <agent>_ms_per_step (mapping and planning included)"),
+    "data": (_data, "demonstration collection + writing per core: frames_per_s (per agent), ms_per_frame"),
+    "policy": (
+        _policy,
+        "MUVLA policy, default config: infer_ms (one decision, mapping included), train_samples_per_s",
+    ),
 }
 
 

@@ -12,14 +12,19 @@ import sys
 from lerobot_muvla.eval.metrics import aggregate
 from lerobot_muvla.sim.episodes import load_episodes, pinned_episode_file
 
-AGENT_CHOICES = ("oracle", "random")
+AGENT_CHOICES = ("oracle", "random", "fbe", "l3mvn", "l3mvn_zs")
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="muvla-eval", description=__doc__.splitlines()[0])
-    p.add_argument(
-        "--agent", choices=AGENT_CHOICES, required=True, help="which non-learned agent to evaluate"
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--agent", choices=AGENT_CHOICES, help="which non-learned agent to evaluate")
+    who.add_argument(
+        "--checkpoint",
+        default=None,
+        help="a LeRobot policy checkpoint (lerobot-train output or pretrained_model)",
     )
+    p.add_argument("--device", default="cpu", help="device of the --checkpoint policy")
     p.add_argument("--split", default="val", help="split whose pinned episode file to play (default: val)")
     p.add_argument("--episode-file", default=None, help="an explicit episode file instead of the split's")
     p.add_argument("--episodes", type=int, default=None, help="first N episodes of the file (default: all)")
@@ -46,14 +51,24 @@ def main(argv: list[str] | None = None) -> int:
             print(f"muvla-eval: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
             return 2
         episodes = episodes[: args.episodes]
-    agent = make_agent(args.agent, seed=args.seed)
+    if args.checkpoint is not None:
+        from lerobot_muvla.eval.policy_agent import PolicyAgent
+
+        try:
+            agent = PolicyAgent(args.checkpoint, device=args.device)
+        except FileNotFoundError as e:
+            print(f"muvla-eval: {e}", file=sys.stderr)
+            return 2
+        name = agent.name
+    else:
+        agent, name = make_agent(args.agent, seed=args.seed), args.agent
     rows = evaluate(agent, episodes, width=args.width, height=args.height)
-    summary = {"agent": args.agent, "split": args.split, **aggregate(rows)}
+    summary = {"agent": name, "split": args.split, **aggregate(rows)}
     if args.out:
         write_rows(args.out, rows, summary)
     if not args.json:
         print(
-            f"{args.agent} on {summary['n_episodes']} {args.split} episodes: SR {summary['success']:.3f}  "
+            f"{name} on {summary['n_episodes']} {args.split} episodes: SR {summary['success']:.3f}  "
             f"SPL {summary['spl']:.3f}  SoftSPL {summary['soft_spl']:.3f}  DTG {summary['distance_to_goal']:.2f} m"
         )
     print(json.dumps(summary, sort_keys=True))

@@ -1,0 +1,93 @@
+#!/usr/bin/env python
+"""Collect mixed-quality ObjectNav demonstrations on train houses, one file per episode (resumable).
+
+Example:
+  python dataset_scripts/collect.py --out data/traj --episodes 200 --seed 0
+  python dataset_scripts/collect.py --out data/traj_s1 --episodes 2000 --shard 1/4   # machine 2 of 4
+Re-running the same command after an interruption (even kill -9) collects only what is missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from lerobot_muvla.data.collect import CollectConfig, collect, format_summary
+from lerobot_muvla.data.mapstream import MapConfig
+from lerobot_muvla.data.plan import parse_shard
+from lerobot_muvla.data.sources import DEFAULT_MIX
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", required=True, help="output folder (episodes/, collect.json, summaries)")
+    p.add_argument(
+        "--episodes", type=int, required=True, help="episode indices 0..N-1 (this shard does its share)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="decides houses' episodes, sources and noise (default 0)"
+    )
+    p.add_argument(
+        "--mix",
+        default=DEFAULT_MIX,
+        help="demonstrator mix SOURCE=WEIGHT,...; SOURCE = agent[+noise...], agents oracle fbe l3mvn random, "
+        "noises eps:P premature missed trunc[:F] (default: %(default)s)",
+    )
+    p.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
+    p.add_argument(
+        "--shard", default="0/1", help="i/N: collect the houses with number %% N == i (default 0/1)"
+    )
+    p.add_argument("--episodes-per-house", type=int, default=10, help="consecutive indices sharing a house")
+    p.add_argument("--first-house", type=int, default=0, help="train house number of index 0 (default 0)")
+    p.add_argument("--max-steps", type=int, default=500, help="episode step limit (Habitat: 500)")
+    p.add_argument("--map-size", type=int, default=MapConfig.map_size, help="semantic map cells (5 cm)")
+    p.add_argument("--image-size", type=int, default=128, help="RGB and map image size (default 128)")
+    p.add_argument(
+        "--no-compress",
+        action="store_true",
+        help="store episode files uncompressed (~100 KB/frame, not ~3 KB)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = CollectConfig(
+            out=args.out,
+            episodes=args.episodes,
+            seed=args.seed,
+            mix=args.mix,
+            workers=args.workers,
+            shard=parse_shard(args.shard),
+            episodes_per_house=args.episodes_per_house,
+            first_house=args.first_house,
+            max_steps=args.max_steps,
+            compress=not args.no_compress,
+            progress=not args.no_progress,
+            map=MapConfig(
+                map_size=args.map_size,
+                image_size=args.image_size,
+                sensor_width=args.image_size,
+                sensor_height=args.image_size,
+            ),
+        )
+        summary = collect(cfg)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(format_summary(summary))
+    print(
+        f"shard {summary['shard']}: {summary['collected_now']} collected now, {summary['skipped_existing']} already "
+        f"there, {summary['seconds']} s, {summary['new_frames_per_s']} frames/s with {summary['workers']} workers"
+    )
+    if args.json:
+        print(json.dumps(summary, sort_keys=True))
+    return 0 if summary["n_missing"] == 0 else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

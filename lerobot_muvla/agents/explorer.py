@@ -1,0 +1,473 @@
+"""The map-based exploring agent shared by FBE and the L3MVN-style agent.
+
+Per step: fuse the frame into a SemExp-style semantic map (mapping.SemanticMapper) and the agent's
+own layers (layers.py), detect a blocked move from the GPS, STOP when a mapped goal cell is within
+stop_radius_m, otherwise follow a fast-marching path (planner.py) to the long-term goal: the
+nearest reachable cell near the goal object once it is mapped, else the frontier with the highest
+``frontier_utility`` (the one thing subclasses change). Only observations are read; from the
+simulator, ``reset`` takes the sensor settings, the turn angle and the goal category, as a robot
+would be told them.
+
+Why the defaults (tuned on train-split episodes, see docs/agents.md):
+- map_size 960 (48 m): the episode frame starts at the map centre and a house may extend ~24 m from
+  the start in any direction; the mapper's default 480 would clip the far half of big houses.
+- planning dilation = radius + 5 cm: the simulator blocks a move when the body (0.18 m) would touch
+  an occupied cell; the margin absorbs mapping quantisation, and is dropped (radius, then less)
+  when no path exists with it, as doorways may be tight. The simulator has the final say.
+- stop 0.9 m from a mapped goal cell: success needs a navigable cell within 1.0 m of the object;
+  mapped cells sit on the object's surface, at most ~7 cm off after the two grid quantisations.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from lerobot_muvla.agents import planner
+from lerobot_muvla.agents.frontier import DEFAULT_MIN_FRONTIER_CELLS, Frontier, extract_frontiers
+from lerobot_muvla.agents.lattice import lattice_actions
+from lerobot_muvla.agents.layers import (
+    filter_visible,
+    mark_close_obstacles,
+    nearest_visible,
+    project_label,
+    project_tall_structure,
+)
+from lerobot_muvla.constants import (
+    ACTION_MOVE_FORWARD,
+    ACTION_STOP,
+    ACTION_TURN_LEFT,
+    ACTION_TURN_RIGHT,
+    AGENT_RADIUS,
+    CATEGORY_INDEX,
+    CELL_SIZE,
+    FORWARD_STEP,
+    TURN_ANGLE_DEG,
+)
+from lerobot_muvla.mapping.grid import CH_CATEGORY0, CH_EXPLORED, CH_OBSTACLE
+from lerobot_muvla.mapping.mapper import DEPTH_EPS, SemanticMapper, focal_length
+
+
+@dataclass
+class ExplorerConfig:
+    map_size: int = 960
+    planning_margin_m: float = 0.05  # added to the agent radius when dilating obstacles
+    min_planning_radius_m: float = 0.08  # last resort in tight spots
+    field_scale: int = 2  # fast marching on 10 cm cells (planner.AgentField)
+    stop_radius_m: float = 0.9  # STOP when a mapped goal cell is this close
+    approach_radius_m: float = 0.75  # path target: traversable cells this close to a goal cell
+    replan_every: int = 6  # steps between replans (also on collision, new goal cells, deviation)
+    lookahead_m: float = 1.0  # farthest path point steered at (its straight line must be free)
+    heading_tolerance_deg: float = 16.0  # go forward when the target bearing is this close
+    min_frontier_cells: int = DEFAULT_MIN_FRONTIER_CELLS
+    frontier_reached_m: float = 0.35  # a long-term goal this close is reached: choose another
+    stickiness_m: float = 2.5  # the current frontier's utility bonus (no dithering between two)
+    progress_timeout: int = 40  # steps without getting closer to a target before it is blacklisted
+    blacklist_radius_m: float = 1.0
+    window_pad_cells: int = 24  # planning window = explored bounding box + this
+    initial_spin: int = 12  # turns in place at the start (12 x 30 deg: a full look around)
+    close_obstacles: bool = True  # depth clipped at its minimum marks an obstacle (layers.py)
+    collision_mark_ahead_m: float = 0.3  # a blocked move marks a short wall this far ahead
+    collision_mark_half_width_m: float = 0.1
+    max_collisions_before_escape: int = 3
+    backtrack_moves: int = 3  # an escape retraces this many of the last forward moves
+    lattice_after_collisions: int = 2  # blocked moves within 12 steps that start a lattice search
+    lattice_waypoint_m: float = 1.5
+    lattice_radius_m: float = AGENT_RADIUS + 0.02  # body clearance for lattice moves
+
+
+@dataclass
+class _Plan:
+    """One replan's result: where to go and the maps it was computed on (window coordinates)."""
+
+    kind: str  # "object" or "frontier"
+    target: tuple[int, int]  # map cell
+    path: np.ndarray  # (n, 2) continuous map coordinates, agent first
+    traversible: np.ndarray  # window mask the path was planned on (for line-of-sight checks)
+    origin: tuple[int, int]  # window offset in the map
+
+
+class ExplorerAgent:
+    """Map-based ObjectNav agent; subclasses define frontier_utility (higher is better)."""
+
+    name = "explorer"
+
+    def __init__(self, seed: int = 0, config: ExplorerConfig | None = None, **overrides):
+        self.seed = seed
+        self.config = config or ExplorerConfig()
+        for k, v in overrides.items():
+            if not hasattr(self.config, k):
+                raise ValueError(f"unknown {type(self).__name__} option {k!r}")
+            setattr(self.config, k, v)
+        self.mapper: SemanticMapper | None = None
+        self.stats: dict[str, int] = {}
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, sim) -> None:
+        cfg, s = self.config, sim.sensors
+        size = (cfg.map_size, cfg.map_size)
+        if self.mapper is None or (self.mapper.image_height, self.mapper.image_width) != (s.height, s.width):
+            self.mapper = SemanticMapper(
+                1, map_size=cfg.map_size, image_height=s.height, image_width=s.width, hfov_deg=s.hfov_deg,
+                camera_height=s.camera_height, min_depth=s.min_depth, max_depth=s.max_depth,
+            )  # fmt: skip
+            self.goal_map = np.zeros(size, np.uint8)
+            self.extra_obstacles = np.zeros(size, np.uint8)  # collision marks + close obstacles
+            self.view_blockers = np.zeros(size, np.uint8)  # structure above the camera
+        else:
+            self.mapper.reset()
+            self.goal_map[:] = 0
+            self.extra_obstacles[:] = 0
+            self.view_blockers[:] = 0
+        self._camera_height = s.camera_height
+        self._focal = focal_length(s.width, s.hfov_deg)
+        self._depth_valid = (s.min_depth + DEPTH_EPS, s.max_depth - DEPTH_EPS)
+        self._turn = float(getattr(sim, "turn_angle", math.radians(TURN_ANGLE_DEG)))
+        self._step = float(getattr(sim, "forward_step", FORWARD_STEP))
+        self.goal = sim.episode.goal
+        self.goal_index = CATEGORY_INDEX[self.goal]
+        self.rng = np.random.default_rng([self.seed, zlib.crc32(sim.episode.episode_id.encode())])
+        self.steps = 0
+        self.spin_left = cfg.initial_spin
+        self.last_action: int | None = None
+        self.last_pose: tuple[float, float, float] | None = None
+        self.escape: list[int] = []
+        self.moves: list[float] = []  # headings of the successful forward moves, for backtracking
+        self.collisions_in_row = 0
+        self.recent_collisions: list[int] = []  # steps of the blocked moves lately
+        self.goal_pixels = 0
+        self.blacklist: list[tuple[int, int]] = []
+        self.plan: _Plan | None = None
+        self.path_index = 0
+        self.best_target_dist = math.inf
+        self.steps_since_progress = 0
+        self.next_replan = 0
+        self.stats = {"replans": 0, "collisions": 0, "escapes": 0, "lattice": 0}
+        self.on_reset(sim)
+
+    def on_reset(self, sim) -> None:
+        """Hook for subclasses (per-episode state)."""
+
+    # --------------------------------------------------------------------- step
+    def act(self, observation: dict) -> int:
+        pose = np.asarray(observation["agent_pos"], np.float64)
+        depth = np.asarray(observation["depth"], np.float32)
+        semantic = np.asarray(observation["semantic"], np.uint8)
+        self.mapper.update(depth, semantic, pose)
+        x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
+        lo, hi = self._depth_valid
+        n_goal = project_label(
+            depth, semantic, self.goal_index + 1, x, y, yaw, self.goal_map, self._focal, lo, hi, CELL_SIZE
+        )
+        project_tall_structure(
+            depth, semantic, x, y, yaw, self.view_blockers, self._focal, self._camera_height,
+            self._camera_height + 0.15, lo, hi, CELL_SIZE, 2,
+        )  # fmt: skip
+        if self.config.close_obstacles:
+            mark_close_obstacles(depth, x, y, yaw, self.extra_obstacles, self._focal, lo, lo, CELL_SIZE, 2)
+        self._check_collision(x, y, yaw)
+        action = self._decide(x, y, yaw, n_goal)
+        self.steps += 1
+        self.last_action, self.last_pose = action, (x, y, yaw)
+        return action
+
+    def _decide(self, x: float, y: float, yaw: float, n_goal: int) -> int:
+        r, c = self._cont_cell(x, y)
+        if self._goal_distance_m(r, c) <= self.config.stop_radius_m:
+            return ACTION_STOP
+        if self.spin_left > 0:
+            self.spin_left -= 1
+            return ACTION_TURN_LEFT
+        if self.escape:
+            return self.escape.pop(0)
+        if n_goal > self.goal_pixels and (self.plan is None or self.plan.kind != "object"):
+            self.next_replan = self.steps  # the goal just came into view
+        self.goal_pixels = max(self.goal_pixels, n_goal)
+        if self.steps >= self.next_replan or self.plan is None or self._off_path(r, c):
+            self._replan(r, c)
+        if self.plan is not None:
+            self._track_progress(r, c)  # may blacklist the target and replan
+        if self.plan is not None and self._reached(r, c):
+            self._replan(r, c)  # reached the long-term goal: choose the next one now
+        if self.escape:
+            return self.escape.pop(0)
+        if self.plan is None:
+            return ACTION_STOP  # nothing left to explore and no reachable goal: give up honestly
+        return self._follow(r, c, yaw)
+
+    # ---------------------------------------------------------------- collisions
+    def _check_collision(self, x: float, y: float, yaw: float) -> None:
+        if self.last_action != ACTION_MOVE_FORWARD or self.last_pose is None:
+            return
+        if math.hypot(x - self.last_pose[0], y - self.last_pose[1]) > 0.01:
+            self.collisions_in_row = 0
+            if not self.escape:  # retraced moves are not recorded again
+                self.moves.append(yaw)
+            return
+        # Blocked: the body touched something within ~0.45 m ahead. Mark a short wall across the
+        # heading so the dilated map closes that way, and replan.
+        cfg = self.config
+        self.stats["collisions"] += 1
+        self.collisions_in_row += 1
+        c, s, fwd = math.cos(yaw), math.sin(yaw), cfg.collision_mark_ahead_m
+        for lat in np.linspace(-cfg.collision_mark_half_width_m, cfg.collision_mark_half_width_m, 5):
+            row, col = self.mapper.pose_to_cell(x + fwd * c - lat * s, y + fwd * s + lat * c)
+            if 0 <= row < cfg.map_size and 0 <= col < cfg.map_size:
+                self.extra_obstacles[row, col] = 1
+        self.next_replan = self.steps
+        self.escape = []  # a manoeuvre that bumps is abandoned
+        if self.collisions_in_row >= cfg.max_collisions_before_escape:
+            self._start_escape()
+            self.collisions_in_row = 0
+        else:
+            self.recent_collisions = [t for t in self.recent_collisions if self.steps - t < 12] + [self.steps]
+            if len(self.recent_collisions) >= cfg.lattice_after_collisions and self.plan is not None:
+                self._lattice_escape(x, y, yaw)
+
+    def _lattice_escape(self, x: float, y: float, yaw: float) -> None:
+        """Search the action lattice on the map (lattice.py) to a waypoint ~1.5 m along the path."""
+        cfg = self.config
+        r, c = self._cont_cell(x, y)
+        path = self.plan.path
+        i, _ = self._nearest_on_path(r, c)
+        ahead = np.cumsum(np.r_[0.0, np.hypot(*np.diff(path[i:], axis=0).T)])
+        j = i + int(np.searchsorted(ahead, cfg.lattice_waypoint_m / CELL_SIZE))
+        gr, gc = path[min(j, len(path) - 1)]
+        pad = 20
+        w0, v0 = max(int(min(r, gr)) - pad, 0), max(int(min(c, gc)) - pad, 0)
+        w1 = min(int(max(r, gr)) + pad, cfg.map_size)
+        v1 = min(int(max(c, gc)) + pad, cfg.map_size)
+        obstacle = self.mapper.map[0, CH_OBSTACLE, w0:w1, v0:v1] | self.extra_obstacles[w0:w1, v0:v1]
+        free = planner.traversible_map(
+            obstacle, cfg.lattice_radius_m / CELL_SIZE, clear_at=(int(r) - w0, int(c) - v0)
+        )
+        actions = lattice_actions(
+            free, r - w0, c - v0, yaw, gr - w0, gc - v0, 0.2 / CELL_SIZE, self._step / CELL_SIZE, self._turn
+        )
+        if actions:
+            self.stats["lattice"] += 1
+            self.escape = actions
+            self.next_replan = self.steps + len(actions)
+
+    def _start_escape(self) -> None:
+        """Stuck despite replanning (an obstacle the map cannot see, or boxed in by marks): retrace
+        the last forward moves backwards. Each reversed move is a segment already driven, so it is
+        collision-free; headings stay on the start's turn-angle lattice, so the reverse heading is
+        always reachable by turning."""
+        self.stats["escapes"] += 1
+        moves = self.moves[-self.config.backtrack_moves :][::-1]
+        actions: list[int] = []
+        yaw = self.last_pose[2] if self.last_pose else 0.0
+        for heading in moves:
+            back = heading + math.pi
+            k = int(round(_wrap(back - yaw) / self._turn))
+            actions += [ACTION_TURN_LEFT] * k if k > 0 else [ACTION_TURN_RIGHT] * (-k)
+            actions.append(ACTION_MOVE_FORWARD)
+            yaw = back
+        if moves:
+            del self.moves[-len(moves) :]
+        else:  # nothing driven yet: turn away to a random side
+            turn = ACTION_TURN_LEFT if self.rng.random() < 0.5 else ACTION_TURN_RIGHT
+            actions = [turn, turn, turn, ACTION_MOVE_FORWARD]
+        self.escape = actions
+        self.next_replan = self.steps + len(actions)
+
+    # ------------------------------------------------------------------ planning
+    def _cont_cell(self, x: float, y: float) -> tuple[float, float]:
+        half = self.config.map_size // 2
+        return y / CELL_SIZE + half, x / CELL_SIZE + half
+
+    def _goal_distance_m(self, r: float, c: float) -> float:
+        """Distance to the nearest mapped goal cell if it is in sight (inf otherwise), in metres."""
+        radius = int(math.ceil(self.config.stop_radius_m / CELL_SIZE)) + 1
+        m = self.config.map_size
+        r0, r1 = max(int(r) - radius, 0), min(int(r) + radius + 1, m)
+        c0, c1 = max(int(c) - radius, 0), min(int(c) + radius + 1, m)
+        goal = self.goal_map[r0:r1, c0:c1] | self.mapper.map[0, CH_CATEGORY0 + self.goal_index, r0:r1, c0:c1]
+        blockers = _grow(self.view_blockers[r0:r1, c0:c1])
+        return nearest_visible(np.ascontiguousarray(goal), blockers, r - r0, c - c0, radius) * CELL_SIZE
+
+    def _window(self, r: int, c: int) -> tuple[int, int, int, int]:
+        """Explored bounding box (padded), always containing the agent."""
+        m, pad = self.config.map_size, self.config.window_pad_cells
+        b0, b1, b2, b3 = self.mapper.bounds()
+        explored = self.mapper.map[0, CH_EXPLORED, b0:b1, b2:b3]
+        rows, cols = np.flatnonzero(explored.any(1)), np.flatnonzero(explored.any(0))
+        r0, r1, c0, c1 = r, r + 1, c, c + 1
+        if len(rows):
+            r0, r1 = min(r0, b0 + rows[0]), max(r1, b0 + rows[-1] + 1)
+            c0, c1 = min(c0, b2 + cols[0]), max(c1, b2 + cols[-1] + 1)
+        return max(r0 - pad, 0), min(r1 + pad, m), max(c0 - pad, 0), min(c1 + pad, m)
+
+    def _planning_levels(self) -> tuple[tuple[float, bool], ...]:
+        """(dilation radius m, include collision / close-obstacle marks), tried in order until a
+        target is found: the marks are guesses and can close a doorway, so the last levels drop
+        them (only the very last) and trust the mapped obstacles alone."""
+        cfg = self.config
+        full = AGENT_RADIUS + cfg.planning_margin_m
+        low = cfg.min_planning_radius_m
+        return ((full, True), (AGENT_RADIUS, True), (low, True), (low, False))
+
+    def _replan(self, r: float, c: float) -> None:
+        cfg = self.config
+        self.stats["replans"] += 1
+        self.next_replan = self.steps + cfg.replan_every
+        w0, w1, v0, v1 = self._window(int(r), int(c))
+        grid = self.mapper.map[0]
+        mapped = grid[CH_OBSTACLE, w0:w1, v0:v1]
+        marked = mapped | self.extra_obstacles[w0:w1, v0:v1]
+        explored = grid[CH_EXPLORED, w0:w1, v0:v1]
+        goal = (grid[CH_CATEGORY0 + self.goal_index, w0:w1, v0:v1] | self.goal_map[w0:w1, v0:v1]) > 0
+        agent = (int(r) - w0, int(c) - v0)
+        choice, sealed = None, True
+        for radius_m, with_marks in self._planning_levels():
+            radius = radius_m / CELL_SIZE
+            obstacle = marked if with_marks else mapped
+            trav = planner.traversible_map(obstacle, radius, clear_at=agent)
+            field = planner.AgentField(trav, agent, cfg.field_scale)
+            # Sealed: little beyond the cleared footprint is reachable (a tight spot, or collision
+            # marks across a doorway); a smaller radius may open it.
+            sealed = field.reachable_area < 2 * int(planner.disk(radius).sum())
+            if sealed:
+                continue
+            if goal.any():
+                choice = self._object_target(goal, trav, field, (w0, v0))
+            if choice is None:
+                choice = self._frontier_target(explored, obstacle, trav, field, (w0, w1, v0, v1), agent)
+            if choice is not None:
+                break
+        if choice is None:
+            self.plan = None
+            if sealed:
+                self._start_escape()
+            return
+        kind, (tr, tc) = choice
+        target = (tr + w0, tc + v0)
+        old = self.plan
+        if (
+            old is None
+            or kind != old.kind
+            or abs(target[0] - old.target[0]) + abs(target[1] - old.target[1]) > 10
+        ):
+            self.best_target_dist, self.steps_since_progress = math.inf, 0
+        path = field.path_to(tr, tc) + np.array([w0, v0])
+        self.plan = _Plan(kind, target, path, trav, (w0, v0))
+        self.path_index = 0
+
+    def _far_from_blacklist(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        ok = np.ones(np.broadcast(rows, cols).shape, bool)
+        rad2 = (self.config.blacklist_radius_m / CELL_SIZE) ** 2
+        for br, bc in self.blacklist:
+            ok &= (rows - br) ** 2 + (cols - bc) ** 2 > rad2
+        return ok
+
+    def _object_target(self, goal, trav, field, origin) -> tuple[str, tuple[int, int]] | None:
+        """The reachable traversable cell nearest the agent within approach_radius_m of a goal cell."""
+        near = cv2.dilate(goal.astype(np.uint8), planner.disk(self.config.approach_radius_m / CELL_SIZE)) > 0
+        near &= trav
+        if not near.any():
+            return None
+        # Only cells that see their nearest goal cell count (ObjectNav's view-point rule).
+        _, (nearest_r, nearest_c) = ndimage.distance_transform_edt(~goal, return_indices=True)
+        w0, v0 = origin
+        blockers = _grow(self.view_blockers[w0 : w0 + goal.shape[0], v0 : v0 + goal.shape[1]])
+        rows, cols = np.nonzero(filter_visible(near, nearest_r, nearest_c, blockers))
+        if self.blacklist:
+            keep = self._far_from_blacklist(rows + origin[0], cols + origin[1])
+            rows, cols = rows[keep], cols[keep]
+        if len(rows) == 0:
+            return None
+        d = field.at(rows, cols)
+        i = int(np.argmin(d))
+        if not np.isfinite(d[i]):
+            return None
+        return "object", (int(rows[i]), int(cols[i]))
+
+    def _frontier_target(self, explored, obstacle, trav, field, window, agent):
+        origin = (window[0], window[2])
+        frontiers = extract_frontiers(explored, obstacle, trav, self.config.min_frontier_cells)
+        reach2 = (self.config.frontier_reached_m / CELL_SIZE) ** 2
+        kept: list[Frontier] = []
+        dists, targets = [], []
+        for f in frontiers:
+            rr, cc = f.cells[:, 0], f.cells[:, 1]
+            d = field.at(rr, cc).copy()
+            # Cells at the agent are being explored by standing there: not a target.
+            d[(rr - agent[0]) ** 2 + (cc - agent[1]) ** 2 <= reach2] = np.inf
+            if self.blacklist:
+                d[~self._far_from_blacklist(rr + origin[0], cc + origin[1])] = np.inf
+            i = int(np.argmin(d))
+            if np.isfinite(d[i]):
+                kept.append(f)
+                dists.append(float(d[i]) * CELL_SIZE)
+                targets.append((int(rr[i]), int(cc[i])))
+        if not kept:
+            return None
+        utility = np.asarray(self.frontier_utility(kept, np.asarray(dists), window), np.float64)
+        if self.plan is not None and self.plan.kind == "frontier":
+            cur = np.array(self.plan.target) - np.array(origin)
+            for i, f in enumerate(kept):
+                if np.abs(f.cells - cur).sum(1).min() <= 10:
+                    utility[i] += self.config.stickiness_m
+        return "frontier", targets[int(np.argmax(utility))]
+
+    def frontier_utility(
+        self, frontiers: list[Frontier], distances_m: np.ndarray, window: tuple[int, int, int, int]
+    ) -> np.ndarray:
+        """Utility of each frontier (higher is better). distances_m: geodesic on the map from the
+        agent; frontier cells are in the coordinates of window = (row0, row1, col0, col1) of the map."""
+        raise NotImplementedError
+
+    # ----------------------------------------------------------------- following
+    def _nearest_on_path(self, r: float, c: float) -> tuple[int, float]:
+        seg = self.plan.path[self.path_index : self.path_index + 40]
+        d2 = (seg[:, 0] - r) ** 2 + (seg[:, 1] - c) ** 2
+        i = int(np.argmin(d2))
+        return self.path_index + i, float(d2[i])
+
+    def _off_path(self, r: float, c: float) -> bool:
+        return self.plan is None or self._nearest_on_path(r, c)[1] > (0.5 / CELL_SIZE) ** 2
+
+    def _track_progress(self, r: float, c: float) -> None:
+        tr, tc = self.plan.target
+        d = math.hypot(tr + 0.5 - r, tc + 0.5 - c)
+        if d < self.best_target_dist - 2:
+            self.best_target_dist, self.steps_since_progress = d, 0
+        else:
+            self.steps_since_progress += 1
+        if self.steps_since_progress > self.config.progress_timeout:
+            self.blacklist.append(self.plan.target)
+            self.best_target_dist, self.steps_since_progress = math.inf, 0
+            self._replan(r, c)
+
+    def _reached(self, r: float, c: float) -> bool:
+        end = self.plan.path[-1]
+        return math.hypot(end[0] - r, end[1] - c) * CELL_SIZE <= self.config.frontier_reached_m
+
+    def _follow(self, r: float, c: float, yaw: float) -> int:
+        cfg, plan = self.config, self.plan
+        self.path_index = self._nearest_on_path(r, c)[0]  # advance, never backwards
+        w0, v0 = plan.origin
+        i = planner.lookahead_index(
+            plan.path - np.array([w0, v0]), self.path_index, plan.traversible, r - w0, c - v0,
+            cfg.lookahead_m / CELL_SIZE,
+        )  # fmt: skip
+        tr, tc = plan.path[min(max(i, self.path_index + 1), len(plan.path) - 1)]
+        if math.hypot(tr - r, tc - c) < 0.5:
+            return ACTION_TURN_LEFT  # degenerate path (target under the agent): look around
+        return planner.steer(tr - r, tc - c, yaw, math.radians(cfg.heading_tolerance_deg))
+
+
+def _grow(blockers: np.ndarray) -> np.ndarray:
+    """Blockers grown by one cell: mapped walls may sit a cell off, and standing under a door's
+    lintel hides everything (the simulator's line of sight starts in the agent's own cell)."""
+    return cv2.dilate(np.ascontiguousarray(blockers), np.ones((3, 3), np.uint8))
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))

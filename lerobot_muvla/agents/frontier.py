@@ -1,0 +1,73 @@
+"""Frontiers on the semantic map: explored free cells next to unexplored ones, in clusters.
+
+A frontier cell is explored, not an obstacle, traversable for the agent (so it can be driven to)
+and 4-adjacent to an unexplored cell. Cells are grouped into 8-connected clusters; clusters
+smaller than a minimum size are dropped because they are mostly gaps in the free-space fill
+(shadows behind furniture legs, between rays) rather than openings into new space.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+# 0.5 m of frontier: a doorway seen from the side shows at least this much.
+DEFAULT_MIN_FRONTIER_CELLS = 10
+
+
+@dataclass(frozen=True)
+class Frontier:
+    """One cluster; cells are (row, col) in the coordinates of the arrays it was extracted from."""
+
+    cells: np.ndarray  # (n, 2) int64
+    centroid: tuple[float, float]
+
+    @property
+    def size(self) -> int:
+        return len(self.cells)
+
+
+def frontier_mask(
+    explored: np.ndarray, obstacle: np.ndarray, traversible: np.ndarray | None = None
+) -> np.ndarray:
+    """Bool mask of frontier cells (see the module docstring)."""
+    explored = explored > 0
+    free = explored & (obstacle == 0)
+    if traversible is not None:
+        free &= traversible
+    unknown = (~explored).astype(np.uint8)
+    cross = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)
+    near_unknown = cv2.dilate(unknown, cross, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
+    return free & near_unknown
+
+
+def cluster_frontiers(mask: np.ndarray, min_cells: int = DEFAULT_MIN_FRONTIER_CELLS) -> list[Frontier]:
+    """8-connected clusters of a frontier mask with at least min_cells cells, largest first."""
+    n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    keep = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= min_cells]
+    if not keep:
+        return []
+    rows, cols = np.nonzero(labels)
+    ids = labels[rows, cols]
+    order = np.argsort(ids, kind="stable")
+    rows, cols, ids = rows[order], cols[order], ids[order]
+    starts = np.searchsorted(ids, np.arange(n + 1))
+    out = []
+    for i in keep:
+        sl = slice(starts[i], starts[i + 1])
+        cells = np.stack([rows[sl], cols[sl]], axis=1).astype(np.int64)
+        out.append(Frontier(cells=cells, centroid=(float(centroids[i][1]), float(centroids[i][0]))))
+    out.sort(key=lambda f: (-f.size, f.centroid))
+    return out
+
+
+def extract_frontiers(
+    explored: np.ndarray,
+    obstacle: np.ndarray,
+    traversible: np.ndarray | None = None,
+    min_cells: int = DEFAULT_MIN_FRONTIER_CELLS,
+) -> list[Frontier]:
+    """Frontier clusters of a map window (explored / obstacle channels, optional traversable mask)."""
+    return cluster_frontiers(frontier_mask(explored, obstacle, traversible), min_cells)

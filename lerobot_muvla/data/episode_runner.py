@@ -1,0 +1,127 @@
+"""Play one episode with a demonstrator and record what the stage datasets need, frame by frame.
+
+Per frame t the recorder keeps the observation the policy would get (RGB, GPS+compass), the map
+image built by MapStream from that frame's depth, semantics and pose, the action a_t, the privileged
+d_t and the map texts: D_t = {I_t, a_0..a_t} (the paper's definition, a_t included: it is a training
+target, never an input) and the template CoT. d_T after the last action closes the distance series.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import zlib
+from dataclasses import asdict
+
+import numpy as np
+
+from lerobot_muvla.data.mapstream import MapStream
+from lerobot_muvla.data.sources import NoisyAgent, Source
+from lerobot_muvla.data.trajectory import Trajectory
+from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
+
+
+def episode_rng(seed: int, index: int) -> np.random.Generator:
+    """The noise stream of one episode index (independent of which episodes ran before)."""
+    return np.random.default_rng([int(seed), int(index), zlib.crc32(b"muvla-noise")])
+
+
+def run_episode(
+    env: ObjectNavEnv,
+    env_index: int,
+    agent: NoisyAgent,
+    stream: MapStream,
+    index: int,
+    source: Source,
+    seed: int,
+    timings: dict[str, float] | None = None,
+) -> Trajectory:
+    """Play episode ``env_index`` of ``env``; ``timings`` (optional) accumulates seconds per part."""
+    clock = _Clock(timings)
+    obs, _ = env.reset(options={"episode_index": env_index})
+    clock.lap("env")
+    sim = env.sim
+    agent.reset(sim, episode_rng(seed, index))
+    stream.reset()
+    goal = sim.episode.goal
+    rgb, maps, states, actions, dist, collided = [], [], [], [], [], []
+    descriptions, cots, facts_json = [], [], []
+    truncated = False
+    while True:
+        map_image = stream.update(obs["depth"], obs["semantic"], obs["agent_pos"])[0]
+        clock.lap("map")
+        facts = stream.facts(0, goal)
+        clock.lap("facts")
+        action = agent.act(obs)
+        clock.lap("agent")
+        actions.append(action)
+        description, cot = stream.texts(facts, actions)
+        rgb.append(obs["pixels"]["rgb"])
+        maps.append(map_image)
+        states.append(np.asarray(obs["agent_pos"], np.float32))
+        dist.append(sim.distance_to_goal)
+        descriptions.append(description)
+        cots.append(cot)
+        facts_json.append(json.dumps(asdict(facts), separators=(",", ":")))
+        clock.lap("text")
+        obs, _, terminated, env_truncated, info = env.step(np.array([action], np.float32))
+        collided.append(bool(sim.collided))
+        clock.lap("env")
+        if terminated or env_truncated:
+            truncated = bool(env_truncated)
+            break
+        if agent.budget is not None and sim.num_steps >= agent.budget:
+            truncated = True
+            break
+    dist.append(sim.distance_to_goal)
+    m = sim.metrics()
+    e = sim.episode
+    meta = {
+        "index": int(index),
+        "source": source.name,
+        "agent": source.agent,
+        "noises": [str(n) for n in source.noises],
+        "seed": int(seed),
+        "episode": asdict(e),
+        "house_seed": int(e.house_seed),
+        "goal": goal,
+        "task": env.task_description(),
+        "success": bool(m["success"]),
+        "spl": float(m["spl"]),
+        "soft_spl": float(m["soft_spl"]),
+        "start_distance": float(sim.start_distance),
+        "final_distance": float(m["distance_to_goal"]),
+        "path_length": float(sim.path_length),
+        "num_steps": int(sim.num_steps),
+        "called_stop": bool(sim.called_stop),
+        "truncated": truncated,
+        "noise_events": dict(agent.events),
+    }
+    return Trajectory(
+        index=int(index),
+        meta=meta,
+        rgb=np.stack(rgb),
+        map=np.stack(maps),
+        state=np.stack(states),
+        action=np.asarray(actions, np.int64),
+        distance=np.asarray(dist, np.float32),
+        collided=np.asarray(collided, bool),
+        description=descriptions,
+        cot=cots,
+        facts=facts_json,
+    )
+
+
+class _Clock:
+    """Accumulates wall time per named part into a dict (a no-op without one)."""
+
+    def __init__(self, timings: dict[str, float] | None):
+        self.timings = timings
+        self.t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        if self.timings is None:
+            return
+        now = time.perf_counter()
+        self.timings[name] = self.timings.get(name, 0.0) + now - self.t
+        self.t = now

@@ -1,0 +1,91 @@
+"""The map pipeline shared by dataset building and inference: GPS+compass, depth and semantics in,
+the egocentric map image (and, for datasets, MapFacts, D_t and the CoT) out.
+
+Offline the collector feeds it exactly what the env gives a policy (observation.depth,
+observation.semantic, observation.state); online the policy's processor should build the same
+``MapStream(MapConfig(...))`` so the map images it sees at inference are produced by the same code
+with the same settings as the ones it was trained on. The config used for a dataset is stored in
+its meta/info.json under "muvla" -> "map" (MapConfig.from_dict reads it back).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from lerobot_muvla.constants import CAMERA_HEIGHT, HFOV_DEG, MAX_DEPTH, MIN_DEPTH
+from lerobot_muvla.data.fastfacts import TrajectorySummary, fast_mapper_facts
+from lerobot_muvla.mapping import EgoMapRenderer, SemanticMapper, generate_cot, map_description
+from lerobot_muvla.mapping.facts import MapFacts
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """Settings of the map pipeline. map_size 960 cells (48 m): a start may lie ~24 m from the far
+    end of a house, and a 480 map (24 m) would stop mapping half-way (the explorers use 960 too)."""
+
+    map_size: int = 960
+    image_size: int = 128
+    crop_m: float = 8.0
+    sensor_width: int = 128
+    sensor_height: int = 128
+    hfov_deg: float = HFOV_DEG
+    camera_height: float = CAMERA_HEIGHT
+    min_depth: float = MIN_DEPTH
+    max_depth: float = MAX_DEPTH
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> MapConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown MapConfig keys {sorted(unknown)}; known: {sorted(known)}")
+        return cls(**d)
+
+
+class MapStream:
+    """One semantic map per environment, updated frame by frame."""
+
+    def __init__(self, config: MapConfig | None = None, num_envs: int = 1):
+        self.config = c = config or MapConfig()
+        self.mapper = SemanticMapper(
+            num_envs,
+            map_size=c.map_size,
+            image_height=c.sensor_height,
+            image_width=c.sensor_width,
+            hfov_deg=c.hfov_deg,
+            camera_height=c.camera_height,
+            min_depth=c.min_depth,
+            max_depth=c.max_depth,
+        )
+        self.renderer = EgoMapRenderer(crop_m=c.crop_m, size=c.image_size)
+        self.summaries = [TrajectorySummary() for _ in range(num_envs)]
+
+    def reset(self, env_ids=None) -> None:
+        ids = self.mapper._env_list(env_ids)
+        self.mapper.reset(ids)
+        for b in ids:
+            self.summaries[b].reset()
+
+    def update(self, depth, semantic, pose, env_ids=None) -> np.ndarray:
+        """Fuse one frame per env; returns their (B, S, S, 3) uint8 egocentric map images."""
+        ids = self.mapper._env_list(env_ids)
+        pose = np.asarray(pose, np.float64).reshape(len(ids), 3)
+        self.mapper.update(depth, semantic, pose, ids)
+        for i, b in enumerate(ids):
+            self.summaries[b].add(pose[i])
+        return self.renderer(self.mapper, ids)
+
+    def facts(self, env_id: int = 0, goal: str | None = None) -> MapFacts:
+        """Structured facts of one env's map at its latest pose (what I_t and the CoT state)."""
+        return fast_mapper_facts(self.mapper, self.summaries[env_id], env_id, goal)
+
+    @staticmethod
+    def texts(facts: MapFacts, actions) -> tuple[str, str]:
+        """(D_t, CoT): D_t = {I_t, a_0..a_t} and the template CoT written from the same facts."""
+        description = map_description(facts, actions)
+        return description, generate_cot(facts, description)

@@ -1,0 +1,83 @@
+"""The L3MVN-style language prior: the packaged MiniLM loads offline, ranks rooms sensibly, caches."""
+
+import socket
+
+import numpy as np
+import pytest
+
+from lerobot_muvla.agents import language
+from lerobot_muvla.agents.l3mvn import nearby_categories
+
+
+@pytest.fixture(scope="module")
+def prior(monkeypatch_module):
+    # Any network use while loading the model fails the test: the model must come from site-packages.
+    def refuse(*args, **kwargs):
+        raise AssertionError("the language model tried to open a network connection")
+
+    monkeypatch_module.setattr(socket.socket, "connect", refuse)
+    monkeypatch_module.setenv("HF_HUB_OFFLINE", "1")
+    monkeypatch_module.setenv("TRANSFORMERS_OFFLINE", "1")
+    return language.LanguagePrior()
+
+
+@pytest.fixture(scope="module")
+def monkeypatch_module():
+    mp = pytest.MonkeyPatch()
+    yield mp
+    mp.undo()
+
+
+def test_sentences():
+    assert language.phrase("chest_of_drawers") == "a chest of drawers"
+    assert language.phrase("appliances") == "appliances"
+    assert language.room_sentence(["towel", "sink", "bed"]) == "a room with a bed, a towel and a sink"
+    assert language.room_sentence([]) == "a room"
+
+
+def test_model_loads_offline_and_embeds_unit_vectors(prior):
+    vec = prior.embed(["a bed", "a room with a bed"])
+    assert vec.shape == (2, 384)
+    assert np.allclose(np.linalg.norm(vec, axis=1), 1.0, atol=1e-5)
+    assert vec[0] @ vec[1] > 0.5
+
+
+def test_ranks_the_goal_room_above_unrelated_rooms(prior):
+    assert prior.similarity("bed", ["bed"]) > prior.similarity("bed", ["toilet"]) + 0.1
+    assert prior.similarity("bed", ["bed", "chest_of_drawers"]) > prior.similarity(
+        "bed", ["sofa", "tv_monitor"]
+    )
+    # Without the goal itself in view: bathroom fixtures point to the toilet, a living room does not.
+    assert prior.relevance("toilet", ["sink", "towel"]) > 1.0
+    assert prior.relevance("toilet", ["sofa", "tv_monitor"]) < 0.0
+    assert prior.relevance("chair", ["table"]) > prior.relevance("chair", ["bathtub"])
+    assert prior.relevance("bed", []) == 0.0
+
+
+def test_each_sentence_is_embedded_once(prior):
+    calls = []
+    real = prior.model
+
+    class Counting:
+        def encode(self, sentences, **kw):
+            calls.append(list(sentences))
+            return real.encode(sentences, **kw)
+
+    counting = language.LanguagePrior(model=Counting())
+    first = counting.relevance("plant", ["sofa", "chair"])
+    n = len(calls)
+    assert counting.relevance("plant", ["chair", "sofa"]) == first  # same set, any order
+    assert len(calls) == n
+    assert sum(len(c) for c in calls) == len(set(s for c in calls for s in c))
+
+
+def test_nearby_categories_by_distance_and_radius():
+    maps = np.zeros((15, 60, 60), np.uint8)
+    maps[3, 10, 10] = 1  # bed, 2 cells from the frontier
+    maps[12, 10, 30] = 1  # chest of drawers, ~18 cells away
+    maps[4, 50, 50] = 1  # toilet, far
+    frontier = np.array([[10, 12], [11, 12]])
+    near = nearby_categories(maps, [frontier], radius_cells=20, max_objects=4)
+    assert near == [("bed", "chest_of_drawers")]
+    assert nearby_categories(maps, [frontier], radius_cells=20, max_objects=1) == [("bed",)]
+    assert nearby_categories(maps, [frontier], radius_cells=8, max_objects=4) == [("bed",)]

@@ -1,0 +1,141 @@
+"""Frontier extraction and the fast-marching local planner on hand-made maps."""
+
+import math
+
+import numpy as np
+import pytest
+
+from lerobot_muvla.agents import planner
+from lerobot_muvla.agents.frontier import extract_frontiers, frontier_mask
+from lerobot_muvla.constants import ACTION_MOVE_FORWARD, ACTION_TURN_LEFT, ACTION_TURN_RIGHT
+
+
+def _room_map():
+    """40 x 60 map: columns 0..29 explored, a wall (obstacle) along row 20 from column 0 to 14,
+    and one isolated unexplored cell inside the explored part (a fill gap, not a frontier)."""
+    explored = np.zeros((40, 60), np.uint8)
+    explored[:, :30] = 1
+    obstacle = np.zeros_like(explored)
+    obstacle[20, :15] = 1
+    explored[5, 5] = 0
+    return explored, obstacle
+
+
+def test_frontier_cells_are_free_explored_cells_beside_unexplored_ones():
+    explored, obstacle = _room_map()
+    mask = frontier_mask(explored, obstacle)
+    # The boundary column 29 (beside unexplored column 30), minus nothing: 40 cells.
+    assert mask[:, 29].all()
+    # The gap at (5, 5) makes its 4 neighbours frontier cells too; nothing else is.
+    assert mask[4, 5] and mask[6, 5] and mask[5, 4] and mask[5, 6]
+    assert mask.sum() == 40 + 4
+    # Obstacle cells are never frontier cells, even beside unexplored space.
+    explored2 = explored.copy()
+    explored2[19, :15] = 0
+    assert not frontier_mask(explored2, obstacle)[20, :15].any()
+
+
+def test_frontiers_cluster_and_drop_tiny_clusters():
+    explored, obstacle = _room_map()
+    frontiers = extract_frontiers(explored, obstacle, min_cells=10)
+    assert len(frontiers) == 1  # the 4-cell gap cluster is dropped
+    f = frontiers[0]
+    assert f.size == 40
+    assert f.centroid == pytest.approx((19.5, 29.0))
+    assert set(f.cells[:, 1].tolist()) == {29}
+    # With min_cells 1 the gap's ring is its own cluster (4 diagonal neighbours are 8-connected).
+    assert sorted(fr.size for fr in extract_frontiers(explored, obstacle, min_cells=1)) == [4, 40]
+
+
+def test_frontier_restricted_to_traversible_cells():
+    explored, obstacle = _room_map()
+    trav = np.ones(explored.shape, bool)
+    trav[:10] = False  # e.g. too close to a wall for the agent
+    (f,) = extract_frontiers(explored, obstacle, traversible=trav, min_cells=10)
+    assert f.size == 30 and f.cells[:, 0].min() == 10
+
+
+def test_dilation_uses_the_radius_and_clears_the_agent():
+    obstacle = np.zeros((21, 21), np.uint8)
+    obstacle[10, 10] = 1
+    trav = planner.traversible_map(obstacle, 3.0)
+    assert not trav[10, 13] and trav[10, 14] and not trav[12, 12] and trav[13, 13]
+    cleared = planner.traversible_map(obstacle, 3.0, clear_at=(10, 12))
+    assert cleared[10, 10] and cleared[10, 12]
+
+
+def test_fast_marching_distance_matches_open_space_and_goes_around_a_wall():
+    trav = np.ones((60, 60), bool)
+    d = planner.distance_from(trav, (30, 10))
+    assert d[30, 10] == 0.0
+    assert d[30, 50] == pytest.approx(40.0, abs=0.6)
+    assert d[0, 10] == pytest.approx(30.0, abs=0.6)
+    # A wall at column 30 from row 0 to 49: the way to (10, 50) passes its end at row 50.
+    trav[:50, 30] = False
+    d = planner.distance_from(trav, (10, 10))
+    around = math.hypot(50 - 10, 30 - 10) + math.hypot(50 - 10, 50 - 30)
+    assert d[10, 50] == pytest.approx(around, rel=0.05)  # first-order fast marching: a few % long
+    assert np.isinf(d[20, 30])  # blocked cells are inf
+    # A sealed-off pocket is unreachable.
+    trav[55:, 55:] = False
+    trav[58, 58] = True
+    assert np.isinf(planner.distance_from(trav, (10, 10))[58, 58])
+
+
+def test_coarse_field_path_runs_from_agent_to_goal_through_free_cells():
+    trav = np.ones((80, 80), bool)
+    trav[:60, 40:42] = False
+    field = planner.AgentField(trav, (10, 10), scale=2)
+    assert field.at(np.array([10]), np.array([70]))[0] > 2 * 50  # must detour below the wall
+    path = field.path_to(10, 70)
+    assert np.hypot(*(path[0] - (10.5, 10.5))) <= 1.5
+    assert np.hypot(*(path[-1] - (10.5, 70.5))) <= 1.5
+    cells = np.floor(path).astype(int)
+    assert trav[cells[:, 0], cells[:, 1]].all()
+    assert cells[:, 0].max() >= 60  # it went around the wall's end
+    steps = np.hypot(*np.diff(path, axis=0).T)
+    assert steps.max() <= 2 * math.sqrt(2) + 1e-9  # 8-connected coarse steps
+
+
+def _drive(trav, body_free, start, yaw, goal, max_steps=400):
+    """A robot with Habitat's actions (0.25 m = 5 cells, 30 deg) following the planner; every
+    forward segment must keep its body (body_free: cells its centre may occupy) off the wall."""
+    r, c = start
+    field = planner.AgentField(trav, (int(r), int(c)), scale=2)
+    path = field.path_to(*goal)
+    idx = 0
+    for step in range(max_steps):
+        if math.hypot(goal[0] + 0.5 - r, goal[1] + 0.5 - c) < 5:
+            return step, (r, c)
+        seg = path[idx : idx + 40]
+        idx += int(np.argmin(((seg - (r, c)) ** 2).sum(1)))
+        i = planner.lookahead_index(path, idx, trav, r, c, 20.0)
+        tr, tc = path[min(max(i, idx + 1), len(path) - 1)]
+        action = planner.steer(tr - r, tc - c, yaw, math.radians(16))
+        if action == ACTION_MOVE_FORWARD:
+            nr, nc = r + 5 * math.sin(yaw), c + 5 * math.cos(yaw)
+            assert planner.line_is_free(body_free, r, c, nr, nc), f"collision at step {step}"
+            r, c = nr, nc
+        elif action == ACTION_TURN_LEFT:
+            yaw += math.radians(30)
+        else:
+            assert action == ACTION_TURN_RIGHT
+            yaw -= math.radians(30)
+    raise AssertionError("goal not reached")
+
+
+def test_steering_reaches_a_goal_around_a_wall():
+    obstacle = np.zeros((100, 100), np.uint8)
+    obstacle[:70, 50] = 1  # wall with a gap below row 70
+    trav = planner.traversible_map(obstacle, 4.6)  # radius 0.18 m + 5 cm margin, in 5 cm cells
+    body_free = planner.traversible_map(obstacle, 3.6)
+    steps, _ = _drive(trav, body_free, (20.5, 20.5), 0.0, (20, 80))
+    # Straight-line 60 cells = 12 forward steps; around the wall ~2 x 60 cells + turns.
+    assert 20 < steps < 60
+
+
+def test_steer_turns_towards_the_target():
+    assert planner.steer(0.0, 10.0, 0.0, math.radians(16)) == ACTION_MOVE_FORWARD
+    assert planner.steer(10.0, 0.0, 0.0, math.radians(16)) == ACTION_TURN_LEFT  # +row = +y = left
+    assert planner.steer(-10.0, 0.0, 0.0, math.radians(16)) == ACTION_TURN_RIGHT
+    assert planner.steer(-10.0, -10.0, math.pi, math.radians(16)) == ACTION_TURN_LEFT
