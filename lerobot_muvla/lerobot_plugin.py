@@ -6,4 +6,8 @@ It costs lerobot's own import time (~5 s on this machine), which is why the pack
 not import it.
 """
 
+from lerobot_muvla import (
+    configuration_muvla,  # noqa: F401  (registers --policy.type=muvla)
+    processor_muvla,  # noqa: F401  (registers the muvla/* processor steps)
+)
 from lerobot_muvla.envs import objectnav_config  # noqa: F401  (registers --env.type=objectnav)

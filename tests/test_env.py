@@ -42,7 +42,16 @@ def test_observation_keys_and_task(episodes):
     assert set(info) >= {"is_success", "spl", "soft_spl", "distance_to_goal"}
     assert info["distance_to_goal"] == pytest.approx(episodes[1].geodesic_distance, abs=1e-3)
     frame = env.render()
-    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    assert frame.shape == (256, 512, 3) and frame.dtype == np.uint8
+    # Same frame shape in every house (lerobot-eval stacks frames of sub-envs in different houses).
+    several_houses = load_episodes(pinned_episode_file("val"))[::50][:5]
+    assert len({e.house_seed for e in several_houses}) == 5
+    env = ObjectNavEnv(episodes=several_houses)
+    shapes = set()
+    for seed in range(len(several_houses)):
+        env.reset(seed=seed)
+        shapes.add(env.render().shape)
+    assert shapes == {(256, 512, 3)}
 
 
 def test_reset_seed_selects_episode_and_is_deterministic(episodes):

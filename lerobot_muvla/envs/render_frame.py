@@ -39,16 +39,22 @@ def episode_topdown(sim) -> np.ndarray:
 
 
 def compose_frame(rgb: np.ndarray, topdown: np.ndarray, sim, size: int = 256) -> np.ndarray:
-    """[RGB view | top-down map with path and agent], both `size` pixels high."""
-    view = cv2.resize(rgb, (size * rgb.shape[1] // rgb.shape[0], size), interpolation=cv2.INTER_NEAREST)
+    """[RGB view | top-down map with path and agent], both `size` x `size` pixels.
+
+    The map is letterboxed into a square so that every frame of every house has the same shape:
+    lerobot-eval stacks the frames of all sub-envs, whose episodes may be in different houses.
+    """
+    view = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_NEAREST)
     rows, cols = topdown.shape[:2]
-    scale = size / rows
-    width = max(1, int(round(cols * scale)))
-    top = cv2.resize(topdown, (width, size), interpolation=cv2.INTER_NEAREST)
+    scale = size / max(rows, cols)
+    h, w = max(1, int(round(rows * scale))), max(1, int(round(cols * scale)))
+    top = np.full((size, size, 3), OUTSIDE, np.uint8)
+    oy, ox = (size - h) // 2, (size - w) // 2
+    top[oy : oy + h, ox : ox + w] = cv2.resize(topdown, (w, h), interpolation=cv2.INTER_NEAREST)
     cell = sim.world.nav.cell
 
     def px(x: float, y: float) -> tuple[int, int]:
-        return int(x / cell * scale), int((rows - y / cell) * scale)
+        return int(ox + x / cell * scale), int(oy + (rows - y / cell) * scale)
 
     pts = np.array([px(x, y) for x, y, _ in sim.trajectory], np.int32)
     if len(pts) > 1:
@@ -57,6 +63,6 @@ def compose_frame(rgb: np.ndarray, topdown: np.ndarray, sim, size: int = 256) ->
     length = max(6, size // 24)
     tip = (int(ax + length * math.cos(sim.yaw)), int(ay - length * math.sin(sim.yaw)))
     cv2.arrowedLine(top, (ax, ay), tip, AGENT, 2, cv2.LINE_AA, tipLength=0.5)
-    frame = np.concatenate([view, top], axis=1)
-    # Video encoders want even sizes.
-    return frame[: frame.shape[0] // 2 * 2, : frame.shape[1] // 2 * 2].copy()
+    # Even sizes for video encoders.
+    size2 = size // 2 * 2
+    return np.ascontiguousarray(np.concatenate([view, top], axis=1)[:size2, : 2 * size2])

@@ -1,0 +1,306 @@
+"""MUVLAConfig: the LeRobot policy config of MUVLA (``--policy.type=muvla``).
+
+The module name is load-bearing: LeRobot's factory derives ``modeling_muvla.MUVLAPolicy`` and
+``processor_muvla.make_muvla_pre_post_processors`` from it. The network sizes map one to one onto
+``lerobot_muvla.model.MUVLANetworkConfig`` (see docs/model.md); the defaults are the small CPU model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import FeatureType, NormalizationMode, PolicyFeature, PreTrainedConfig
+from lerobot.optim import AdamWConfig, CosineDecayWithWarmupSchedulerConfig
+
+STAGES = ("map_understanding", "behavior_cloning", "reward_amplification")
+REWARD_WEIGHTINGS = ("softplus", "none", "exp")
+REWARD_TYPES = ("progress4", "instant", "turning")
+
+RGB_KEY = "observation.images.rgb"
+MAP_KEY = "observation.images.map"
+STATE_KEY = "observation.state"
+DEPTH_KEY = "observation.depth"
+SEMANTIC_KEY = "observation.semantic"
+DESCRIPTION_IDS_KEY = "observation.text.description_ids"
+COT_IDS_KEY = "observation.text.cot_ids"
+
+
+@PreTrainedConfig.register_subclass("muvla")
+@dataclass
+class MUVLAConfig(PreTrainedConfig):
+    """Every field of the MUVLA policy. Sizes default to the small CPU model of docs/model.md."""
+
+    # ---- training stage (paper §Training): which loss forward() computes and what is frozen.
+    # "map_understanding" (stage 1: D_t / CoT text from the map), "behavior_cloning" (stage 2: CE on
+    # the next chunk_size actions + auxiliary D_t text), "reward_amplification" (stage 3: reward-
+    # weighted BC + expectile RTG regression). Continue a checkpoint with --policy.path=... --policy.stage=...
+    stage: str = "behavior_cloning"
+
+    # ---- time structure
+    n_obs_steps: int = 1  # LeRobot's field; MUVLA's history is n_history (below), not stacked obs steps
+    n_history: int = 3  # previous frames t-3..t-1 fed to the Q-Former (paper: three)
+    chunk_size: int = 4  # actions predicted per decision (paper: the next four)
+    n_action_steps: int = (
+        4  # actions executed from each predicted chunk before deciding again (<= chunk_size)
+    )
+
+    # ---- inputs
+    image_size: int = 128  # RGB frames are resized to this square size if the dataset/env differs
+    map_image_size: int = 128  # egocentric map image side (the datasets store 128)
+
+    # ---- E_obs: pretrained and frozen in every stage. "muvla_cnn" (ours, weights shipped in
+    # lerobot_muvla/assets/obs_encoder/) or "torchvision:<resnet>" (local ImageNet weights only).
+    obs_encoder: str = "muvla_cnn"
+    obs_encoder_weights: str | None = "default"  # "default", a .safetensors path, or None (random: tests)
+    current_obs_pool: int = 2  # avg-pool the current frame's 8x8 token grid by this factor
+    history_obs_pool: int = 2  # the same for the history frames before the Q-Former
+
+    # ---- E_map (ViT over the map image)
+    use_map: bool = True  # ablation "map input off": no map encoder, fusion without cross-attention
+    map_patch_size: int = 16
+    map_dim: int = 128  # also the fusion width and the projector's input
+    map_layers: int = 3
+    map_heads: int = 4
+
+    # ---- G_H (Q-Former over the history) and F (observation-queries / map-keys fusion)
+    qformer_queries: int = 8
+    qformer_layers: int = 2
+    qformer_heads: int = 4
+    fusion_layers: int = 2
+    fusion_heads: int = 4
+    mlp_ratio: float = 4.0
+    dropout: float = 0.0
+
+    # ---- LLM: a HF causal LM built from these sizes unless llm_name_or_path names a local
+    # pretrained model (directory or hub id already in the cache; nothing is downloaded).
+    llm_name_or_path: str | None = None
+    llm_type: str = "llama"  # llama / qwen2 / qwen3 / mistral when built from sizes
+    llm_hidden_size: int = 256
+    llm_layers: int = 4
+    llm_heads: int = 4
+    llm_kv_heads: int | None = None
+    llm_intermediate_size: int = 512
+    llm_max_position_embeddings: int = 1024
+    llm_attn_implementation: str = "sdpa"
+    tokenizer_name_or_path: str | None = None  # None = the shipped word-level tokenizer
+    vocab_size: int | None = None  # None = tokenizer size rounded up to a multiple of 64
+    instruction_max_length: int = 16  # task strings are tokenised to this many ids ("Find a chair." = 4)
+
+    # ---- stage-2 auxiliary text loss: D_t (observation.text.description_ids) predicted from the
+    # fused tokens, "to enhance data diversity and prevent overfitting" (paper). It costs 3-5x a BC
+    # step per sample, so it is applied to the first ceil(fraction * B) samples of each batch.
+    text_loss_weight: float = 0.1
+    text_loss_fraction: float = 0.125
+
+    # ---- stage-1 targets (ablations "CoT off" / "description off") and inputs
+    use_description: bool = True
+    use_cot: bool = True
+    map_understanding_with_obs: bool = False  # stage 1 on fused map+observation tokens (trains G_H, F)
+
+    # ---- stage 3 (reward amplification): L = w(RTG_t) * L_BC + rtg_lambda * L_expectile(tau)
+    use_reward_head: bool = True  # ablation "reward head off" (stage 3 then is plain BC)
+    reward_head_hidden: int = 128
+    rtg_tau: float = 0.3  # expectile; < 0.5 is an upper expectile with the paper's sign (docs/model.md)
+    rtg_horizon: int = 4  # K: RTG_t = sum_{k<K} gamma^k R_{t+k}; also the stage-3 reward window
+    rtg_gamma: float = 0.9
+    rtg_lambda: float = 0.5
+    reward_weighting: str = "softplus"  # softplus (paper) / none / exp (ablations)
+    reward_type: str = (
+        "progress4"  # what the stage-3 dataset's next.reward holds: progress4 / instant / turning
+    )
+
+    # ---- online map (inference processor). Overwritten from the training dataset's meta/muvla.json
+    # "map" when a policy is built for a dataset, so lerobot-eval maps exactly as the data were built.
+    map_size: int = 960
+    map_crop_m: float = 8.0
+    map_sensor_width: int = 128
+    map_sensor_height: int = 128
+    map_hfov_deg: float = 79.0
+    map_camera_height: float = 0.88
+    map_min_depth: float = 0.5
+    map_max_depth: float = 5.0
+
+    # ---- normalisation: images IDENTITY (the network normalises inside), state only feeds the
+    # mapper (raw pose needed; MEAN_STD allowed, the map step runs before the normaliser), ACTION
+    # IDENTITY (discrete Habitat ids stored as float).
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            "STATE": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.IDENTITY,
+        }
+    )
+
+    # ---- optimizer / scheduler presets (AdamW, cosine with warm-up)
+    optimizer_lr: float = 3e-4
+    optimizer_betas: tuple[float, float] = (0.9, 0.95)
+    optimizer_eps: float = 1e-8
+    optimizer_weight_decay: float = 0.01
+    optimizer_grad_clip_norm: float = 1.0
+    scheduler_warmup_steps: int = 200
+    scheduler_decay_steps: int = 20_000
+    scheduler_decay_lr: float = 3e-5
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.stage not in STAGES:
+            raise ValueError(f"--policy.stage={self.stage!r} is unknown; expected one of {STAGES}")
+        if self.reward_weighting not in REWARD_WEIGHTINGS:
+            raise ValueError(
+                f"reward_weighting {self.reward_weighting!r}; expected one of {REWARD_WEIGHTINGS}"
+            )
+        if self.reward_type not in REWARD_TYPES:
+            raise ValueError(f"reward_type {self.reward_type!r}; expected one of {REWARD_TYPES}")
+        if not 1 <= self.n_action_steps <= self.chunk_size:
+            raise ValueError(
+                f"n_action_steps ({self.n_action_steps}) must lie in [1, chunk_size={self.chunk_size}]"
+            )
+        if self.n_history < 1:
+            raise ValueError(f"n_history must be >= 1, got {self.n_history}")
+        if not 0.0 <= self.text_loss_fraction <= 1.0:
+            raise ValueError(f"text_loss_fraction must lie in [0, 1], got {self.text_loss_fraction}")
+        if self.stage == "map_understanding" and not self.use_map:
+            raise ValueError("stage 'map_understanding' needs the map, but use_map is False")
+        if self.stage == "map_understanding" and not (self.use_description or self.use_cot):
+            raise ValueError("stage 'map_understanding' needs a text target: use_description or use_cot")
+        if self.rtg_horizon < 1 or not 0.0 < self.rtg_gamma <= 1.0:
+            raise ValueError(
+                f"rtg_horizon >= 1 and rtg_gamma in (0, 1] needed, got {self.rtg_horizon}, {self.rtg_gamma}"
+            )
+
+    # ------------------------------------------------------------------ features
+    def validate_features(self) -> None:
+        """Clear errors for datasets / checkpoints that cannot feed MUVLA (called by the policy)."""
+        inputs = self.input_features or {}
+        if RGB_KEY not in inputs:
+            raise ValueError(
+                f"MUVLA needs the RGB camera feature {RGB_KEY!r}; the input features are {sorted(inputs)}"
+            )
+        if self.use_map and MAP_KEY not in inputs:
+            raise ValueError(
+                f"MUVLA (use_map=True) needs the egocentric map image {MAP_KEY!r}, which this dataset lacks "
+                f"(input features: {sorted(inputs)}). Build the stage datasets with "
+                "dataset_scripts/build_stages.py, or train the 'map input off' ablation with --policy.use_map=false."
+            )
+        for key in (RGB_KEY, MAP_KEY):
+            ft = inputs.get(key)
+            if ft is not None and (ft.type is not FeatureType.VISUAL or len(ft.shape) != 3):
+                raise ValueError(f"{key}: expected a VISUAL (C, H, W) feature, got {ft.type} {ft.shape}")
+        action = (self.output_features or {}).get("action")
+        if action is None:
+            raise ValueError("MUVLA needs an 'action' output feature (the Habitat action id, float32 (1,))")
+        if tuple(action.shape) != (1,):
+            raise ValueError(
+                f"'action' must hold one discrete Habitat id, shape (1,); got {tuple(action.shape)}"
+            )
+
+    @property
+    def image_features(self) -> dict[str, PolicyFeature]:
+        return {k: ft for k, ft in (self.input_features or {}).items() if ft.type is FeatureType.VISUAL}
+
+    def map_settings(self) -> dict:
+        """The MapConfig (lerobot_muvla.data.mapstream) the inference processor builds."""
+        return {
+            "map_size": self.map_size,
+            "image_size": self.map_image_size,
+            "crop_m": self.map_crop_m,
+            "sensor_width": self.map_sensor_width,
+            "sensor_height": self.map_sensor_height,
+            "hfov_deg": self.map_hfov_deg,
+            "camera_height": self.map_camera_height,
+            "min_depth": self.map_min_depth,
+            "max_depth": self.map_max_depth,
+        }
+
+    def set_map_settings(self, settings: dict) -> None:
+        """Copy a dataset's meta/muvla.json "map" block into the config (inverse of map_settings)."""
+        names = {
+            "map_size": "map_size",
+            "image_size": "map_image_size",
+            "crop_m": "map_crop_m",
+            "sensor_width": "map_sensor_width",
+            "sensor_height": "map_sensor_height",
+            "hfov_deg": "map_hfov_deg",
+            "camera_height": "map_camera_height",
+            "min_depth": "map_min_depth",
+            "max_depth": "map_max_depth",
+        }
+        unknown = set(settings) - set(names)
+        if unknown:
+            raise ValueError(f"unknown map settings {sorted(unknown)}; known: {sorted(names)}")
+        for key, value in settings.items():
+            setattr(self, names[key], value)
+
+    # ------------------------------------------------------------------ presets
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(
+            lr=self.optimizer_lr,
+            betas=self.optimizer_betas,
+            eps=self.optimizer_eps,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> CosineDecayWithWarmupSchedulerConfig:
+        return CosineDecayWithWarmupSchedulerConfig(
+            peak_lr=self.optimizer_lr,
+            decay_lr=self.scheduler_decay_lr,
+            num_warmup_steps=self.scheduler_warmup_steps,
+            num_decay_steps=self.scheduler_decay_steps,
+        )
+
+    # ------------------------------------------------------------------ delta indices
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        """Frames t-n_history..t for every observation.* key (RGB history; map/text use [:, -1])."""
+        return list(range(-self.n_history, 1))
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        return list(range(self.chunk_size))
+
+    @property
+    def reward_delta_indices(self) -> list[int] | None:
+        """Stage 3 reads R_t..R_{t+K-1} to form RTG_t; the other stages need no reward."""
+        return list(range(self.rtg_horizon)) if self.stage == "reward_amplification" else None
+
+    def network_kwargs(self) -> dict:
+        """The MUVLANetworkConfig fields this config sets."""
+        names = (
+            "image_size",
+            "map_image_size",
+            "n_history",
+            "chunk_size",
+            "obs_encoder",
+            "obs_encoder_weights",
+            "current_obs_pool",
+            "history_obs_pool",
+            "use_map",
+            "map_patch_size",
+            "map_dim",
+            "map_layers",
+            "map_heads",
+            "qformer_queries",
+            "qformer_layers",
+            "qformer_heads",
+            "fusion_layers",
+            "fusion_heads",
+            "mlp_ratio",
+            "dropout",
+            "llm_name_or_path",
+            "llm_type",
+            "llm_hidden_size",
+            "llm_layers",
+            "llm_heads",
+            "llm_kv_heads",
+            "llm_intermediate_size",
+            "llm_max_position_embeddings",
+            "llm_attn_implementation",
+            "tokenizer_name_or_path",
+            "vocab_size",
+            "reward_head_hidden",
+            "map_understanding_with_obs",
+        )
+        kwargs = {n: getattr(self, n) for n in names}
+        kwargs["with_reward_head"] = self.stage == "reward_amplification" and self.use_reward_head
+        return kwargs

@@ -1,0 +1,72 @@
+"""A trained LeRobot policy checkpoint as a muvla-eval Agent (``muvla-eval --checkpoint <ckpt>``).
+
+The agent drives the policy exactly as ``lerobot-eval`` does (LeRobot's ``preprocess_observation``,
+the checkpoint's saved pre/post-processors, ``select_action``), so the same checkpoint gets SR /
+SPL / SoftSPL / DTG through the same metrics loop as the non-learned agents.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A lerobot-train output dir, a checkpoint step dir, or a pretrained_model dir -> the dir holding
+    config.json + model.safetensors."""
+    p = Path(path)
+    for candidate in (p, p / "pretrained_model", p / "checkpoints" / "last" / "pretrained_model"):
+        if (candidate / "config.json").is_file() and (candidate / "model.safetensors").is_file():
+            return candidate
+    raise FileNotFoundError(
+        f"no policy checkpoint at {p}: expected config.json and model.safetensors in it, in "
+        f"{p / 'pretrained_model'} or in {p / 'checkpoints' / 'last' / 'pretrained_model'}"
+    )
+
+
+class PolicyAgent:
+    """Agent protocol (reset(sim), act(obs) -> action id) over a PreTrainedPolicy checkpoint."""
+
+    def __init__(self, checkpoint: str | Path, device: str = "cpu"):
+        self.path = resolve_checkpoint(checkpoint)  # fail fast, before the slow imports
+        from lerobot.configs import PreTrainedConfig
+        from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+        import lerobot_muvla.lerobot_plugin  # noqa: F401  (registers muvla, its processor steps)
+
+        config = PreTrainedConfig.from_pretrained(self.path)
+        config.device = device
+        self.policy = get_policy_class(config.type).from_pretrained(self.path, config=config)
+        self.policy.eval()
+        self.preprocessor, self.postprocessor = make_pre_post_processors(
+            config,
+            pretrained_path=str(self.path),
+            preprocessor_overrides={"device_processor": {"device": device}},
+        )
+        self.name = f"policy:{config.type}"
+        self._task = ""
+
+    def reset(self, sim) -> None:
+        from lerobot_muvla.constants import task_description
+
+        self.policy.reset()
+        self.preprocessor.reset()
+        self._task = task_description(sim.episode.goal)
+
+    def act(self, observation: dict) -> int:
+        import torch
+        from lerobot.envs.utils import preprocess_observation
+
+        batched = {
+            k: {kk: np.asarray(vv)[None] for kk, vv in v.items()}
+            if isinstance(v, dict)
+            else np.asarray(v)[None]
+            for k, v in observation.items()
+        }
+        obs = preprocess_observation(batched)
+        obs["task"] = [self._task]
+        obs = self.preprocessor(obs)
+        with torch.inference_mode():
+            action = self.postprocessor(self.policy.select_action(obs))
+        return int(round(float(action.reshape(-1)[0])))

@@ -1,0 +1,280 @@
+"""MUVLAPolicy: LeRobot's policy interface around MUVLANetwork (lerobot_muvla/model/).
+
+Batches (after processor_muvla's pre-processor), with history from ``observation_delta_indices``
+[-3..0] and chunks from ``action_delta_indices`` [0..3]:
+
+    observation.images.rgb       (B, 4, 3, H, W) float [0, 1]   frames t-3..t (+ _is_pad (B, 4))
+    observation.images.map       (B, 4, 3, S, S)                the map at t is [:, -1]
+    observation.language.tokens  (B, L) long (+ .attention_mask) the instruction, from ``task``
+    observation.text.description_ids (B, 4, L_d) long           D_t at t is [:, -1], mask ids != 0
+    action                       (B, 4) float ids (+ action_is_pad (B, 4))
+
+At inference (``select_action``) only the current frame arrives (B, 3, H, W): the policy keeps the
+last ``n_history`` frames itself and an action queue of ``n_action_steps``; ``reset()`` clears both
+and tells the processor's online map that a new episode starts.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from collections import deque
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_LANGUAGE_ATTENTION_MASK, OBS_LANGUAGE_TOKENS
+from torch import Tensor
+
+from lerobot_muvla.configuration_muvla import DESCRIPTION_IDS_KEY, MAP_KEY, RGB_KEY, MUVLAConfig
+from lerobot_muvla.model.network import MUVLANetwork, MUVLANetworkConfig
+
+logger = logging.getLogger(__name__)
+
+
+class MUVLAPolicy(PreTrainedPolicy):
+    """MUVLA (map-understanding VLA) for ObjectNav; Habitat action ids out, as float (B, 1)."""
+
+    config_class = MUVLAConfig
+    name = "muvla"
+
+    def __init__(self, config: MUVLAConfig, dataset_stats=None, dataset_meta=None, **kwargs):
+        if not isinstance(config, MUVLAConfig):
+            kind = getattr(config, "type", type(config).__name__)
+            raise TypeError(
+                f"MUVLAPolicy needs a MUVLAConfig ('muvla' checkpoint), got a {type(config).__name__} "
+                f"(type {kind!r}); load that checkpoint with its own policy class"
+            )
+        super().__init__(config)
+        config.validate_features()
+        if dataset_meta is not None:
+            self._adopt_dataset_map_settings(dataset_meta)
+        self.config = config
+        self.model = MUVLANetwork(MUVLANetworkConfig(**config.network_kwargs()))
+        self.model.set_stage(config.stage)
+        self._losses = {"behavior_cloning": self._behavior_cloning_loss}
+        self.reset()
+
+    # ------------------------------------------------------------------ setup
+    def _adopt_dataset_map_settings(self, dataset_meta) -> None:
+        """Map settings from the dataset's meta/muvla.json, so inference maps as the data were built."""
+        root = getattr(dataset_meta, "root", None)
+        path = Path(root) / "meta" / "muvla.json" if root is not None else None
+        if path is None or not path.is_file():
+            logger.warning("no meta/muvla.json in the dataset: the online map keeps the config's settings")
+            return
+        settings = json.loads(path.read_text()).get("map")
+        if settings:
+            self.config.set_map_settings(settings)
+
+    def get_optim_params(self) -> list[torch.nn.Parameter]:
+        """Only what the stage trains (E_obs never does; see MUVLANetwork.set_stage)."""
+        return [p for p in self.parameters() if p.requires_grad]
+
+    def reset(self) -> None:
+        """New episode: empty the frame history and action queue, and the processor's online map."""
+        from lerobot_muvla.processor_muvla import signal_new_episode
+
+        self._frames: deque[Tensor] = deque(maxlen=self.config.n_history + 1)
+        self._action_queue: deque[Tensor] = deque(maxlen=self.config.chunk_size)
+        signal_new_episode()
+
+    @classmethod
+    def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
+        """LeRobot loads non-strictly by default; a MUVLA checkpoint missing weights is an error
+        (only the stage-3 reward head may be absent, when a stage-2 checkpoint continues)."""
+        from safetensors.torch import load_model
+
+        missing, unexpected = load_model(model, model_file, strict=False, device=map_location or "cpu")
+        missing = [k for k in missing if not k.startswith("model.reward_head.")]
+        if missing or unexpected:
+            raise RuntimeError(
+                f"{model_file} does not match this MUVLA config: missing {missing[:8]}"
+                f"{' ...' if len(missing) > 8 else ''}, unexpected {unexpected[:8]}"
+                f"{' ...' if len(unexpected) > 8 else ''}"
+            )
+        return model
+
+    # ------------------------------------------------------------------ batch pieces
+    def _frames_tensor(self, x: Tensor, size: int) -> Tensor:
+        """uint8 or float images -> float in [0, 1] at size x size (datasets and envs may differ)."""
+        if not x.is_floating_point():
+            x = x.float() / 255.0
+        if x.shape[-1] != size or x.shape[-2] != size:
+            lead = x.shape[:-3]
+            x = F.interpolate(
+                x.reshape(-1, *x.shape[-3:]), size=(size, size), mode="bilinear", antialias=True
+            )
+            x = x.reshape(*lead, 3, size, size)
+        return x
+
+    def _instruction(self, batch: dict) -> tuple[Tensor, Tensor]:
+        if OBS_LANGUAGE_TOKENS not in batch:
+            if "task" not in batch:
+                raise KeyError(
+                    f"MUVLA needs the instruction: {OBS_LANGUAGE_TOKENS!r} (from the muvla pre-processor) "
+                    "or 'task' strings in the batch"
+                )
+            from lerobot.processor.pipeline import TransitionKey
+
+            from lerobot_muvla.processor_muvla import MUVLAInstructionTokenizerStep
+
+            step = MUVLAInstructionTokenizerStep(
+                self.config.instruction_max_length, self.config.tokenizer_name_or_path
+            )
+            out = step(
+                {TransitionKey.OBSERVATION: {}, TransitionKey.COMPLEMENTARY_DATA: {"task": batch["task"]}}
+            )
+            obs = out[TransitionKey.OBSERVATION]
+            device = next(self.parameters()).device
+            return obs[OBS_LANGUAGE_TOKENS].to(device), obs[OBS_LANGUAGE_ATTENTION_MASK].to(device)
+        ids = batch[OBS_LANGUAGE_TOKENS].long()
+        mask = batch.get(OBS_LANGUAGE_ATTENTION_MASK)
+        return ids, (ids != 0) if mask is None else mask.bool()
+
+    def _map_image(self, batch: dict) -> Tensor | None:
+        if not self.config.use_map:
+            return None
+        if MAP_KEY not in batch:
+            raise KeyError(
+                f"MUVLA needs {MAP_KEY!r}: from the dataset in training, from the muvla pre-processor's "
+                f"online map at inference (which needs observation.depth/.semantic/.state); got {sorted(batch)}"
+            )
+        m = batch[MAP_KEY]
+        m = m[:, -1] if m.ndim == 5 else m
+        return self._frames_tensor(m, self.config.map_image_size)
+
+    def _model_inputs(self, batch: dict) -> dict[str, Tensor]:
+        """Network inputs from a training batch (rgb with history (B, n_history + 1, 3, H, W))."""
+        n = self.config.n_history
+        rgb = batch[RGB_KEY]
+        if rgb.ndim != 5 or rgb.shape[1] != n + 1:
+            raise ValueError(
+                f"{RGB_KEY}: expected (B, {n + 1}, 3, H, W) from observation_delta_indices "
+                f"{self.config.observation_delta_indices}, got {tuple(rgb.shape)}"
+            )
+        rgb = self._frames_tensor(rgb, self.config.image_size)
+        pad = batch.get(f"{RGB_KEY}_is_pad")
+        pad = torch.zeros(rgb.shape[:2], dtype=torch.bool, device=rgb.device) if pad is None else pad.bool()
+        ids, mask = self._instruction(batch)
+        return {
+            "rgb_history": rgb[:, :n],
+            "history_pad": pad[:, :n],
+            "rgb": rgb[:, n],
+            "map_image": self._map_image(batch),
+            "instruction_ids": ids,
+            "instruction_mask": mask,
+        }
+
+    @staticmethod
+    def _action_targets(batch: dict) -> tuple[Tensor, Tensor | None]:
+        actions = batch[ACTION]
+        if actions.ndim == 3:
+            actions = actions.squeeze(-1)
+        return actions.round().long(), batch.get(f"{ACTION}_is_pad")
+
+    # ------------------------------------------------------------------ training
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        """The loss of the configured stage and loggable floats."""
+        loss_fn = self._losses.get(self.config.stage)
+        if loss_fn is None:
+            raise NotImplementedError(
+                f"stage {self.config.stage!r} is not implemented yet (only 'behavior_cloning' is); "
+                "stages 1 and 3 come with the next issue"
+            )
+        return loss_fn(batch)
+
+    def _behavior_cloning_loss(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        """Stage 2: L_BC (teacher-forced CE on the next chunk_size actions) + w * L_text(D_t) on a
+        fraction of the batch."""
+        inputs = self._model_inputs(batch)
+        actions, pad = self._action_targets(batch)
+        out = self.model.forward_actions(**inputs, actions=actions, action_pad=pad)
+        loss = out["loss"]
+        info = {"loss_bc": float(out["loss"].detach()), "action_accuracy": float(out["accuracy"])}
+        text = self._auxiliary_text_loss(batch, inputs)
+        if text is not None:
+            loss = loss + self.config.text_loss_weight * text["loss"]
+            info["loss_text"] = float(text["loss"].detach())
+            info["text_token_accuracy"] = float(text["token_accuracy"])
+        return loss, info
+
+    def _auxiliary_text_loss(self, batch: dict, inputs: dict) -> dict | None:
+        cfg = self.config
+        if cfg.text_loss_weight <= 0 or cfg.text_loss_fraction <= 0 or DESCRIPTION_IDS_KEY not in batch:
+            return None
+        ids = batch[DESCRIPTION_IDS_KEY]
+        ids = (ids[:, -1] if ids.ndim == 3 else ids).long()
+        n = max(1, math.ceil(cfg.text_loss_fraction * ids.shape[0]))
+        ids = ids[:n]
+        mask = ids != 0
+        keep = mask.any(dim=0)  # trim columns that are padding everywhere
+        ids, mask = ids[:, keep], mask[:, keep]
+        if ids.shape[1] == 0:
+            return None
+        return self.model.forward_text(
+            map_image=None if inputs["map_image"] is None else inputs["map_image"][:n],
+            prompt_ids=inputs["instruction_ids"][:n],
+            prompt_mask=inputs["instruction_mask"][:n],
+            target_ids=ids,
+            target_mask=mask,
+            rgb_history=inputs["rgb_history"][:n],
+            history_pad=inputs["history_pad"][:n],
+            rgb=inputs["rgb"][:n],
+        )
+
+    # ------------------------------------------------------------------ inference
+    def _inference_inputs(self, batch: dict) -> dict[str, Tensor]:
+        """Network inputs from the current frame and the policy's own history."""
+        n = self.config.n_history
+        frames = list(self._frames)
+        current = frames[-1]
+        past = frames[:-1][-n:]
+        b = current.shape[0]
+        missing = n - len(past)
+        blank = torch.zeros_like(current)
+        rgb_history = torch.stack([blank] * missing + past, dim=1)
+        pad = torch.tensor([True] * missing + [False] * len(past), device=current.device).expand(b, n)
+        ids, mask = self._instruction(batch)
+        return {
+            "rgb_history": rgb_history,
+            "history_pad": pad,
+            "rgb": current,
+            "map_image": self._map_image(batch),
+            "instruction_ids": ids,
+            "instruction_mask": mask,
+        }
+
+    def _push_frame(self, batch: dict) -> None:
+        rgb = batch[RGB_KEY]
+        rgb = rgb[:, -1] if rgb.ndim == 5 else rgb
+        rgb = self._frames_tensor(rgb, self.config.image_size)
+        if self._frames and self._frames[-1].shape[0] != rgb.shape[0]:
+            self.reset()  # a different number of envs: a different rollout
+        self._frames.append(rgb)
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:
+        """(B, chunk_size, 1) float action ids, greedy. With a history batch (B, n+1, 3, H, W) it
+        uses that history; otherwise the current frame and the policy's own history."""
+        self.eval()
+        if batch[RGB_KEY].ndim == 5:
+            inputs = self._model_inputs(batch)
+        else:
+            if not self._frames:
+                self._push_frame(batch)
+            inputs = self._inference_inputs(batch)
+        return self.model.generate_actions(**inputs).float().unsqueeze(-1)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor]) -> Tensor:
+        """One action per env, (B, 1) float id; a new chunk every n_action_steps calls."""
+        self.eval()
+        self._push_frame(batch)
+        if not self._action_queue:
+            chunk = self.model.generate_actions(**self._inference_inputs(batch))  # (B, K)
+            for i in range(self.config.n_action_steps):
+                self._action_queue.append(chunk[:, i])
+        return self._action_queue.popleft().float().unsqueeze(-1)

@@ -1,0 +1,106 @@
+"""End to end through LeRobot's own CLIs: lerobot-train (stage 2) on the fixture dataset, then
+lerobot-eval and muvla-eval --checkpoint on the checkpoint, each in a fresh process (so the muvla
+processor steps are rebuilt from policy_preprocessor.json by plugin discovery)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from lerobot_muvla.data.fixture import build_fixture
+
+BIN = Path(sys.executable).parent
+ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "OMP_WAIT_POLICY": "PASSIVE"}
+# A small network (the shipped pretrained E_obs is used as is).
+SMALL = [
+    "--policy.map_layers=1",
+    "--policy.qformer_layers=1",
+    "--policy.fusion_layers=1",
+    "--policy.llm_hidden_size=64",
+    "--policy.llm_layers=1",
+    "--policy.llm_heads=2",
+    "--policy.llm_intermediate_size=128",
+]
+
+
+def _run(cmd: list[str], timeout: int = 240) -> subprocess.CompletedProcess:
+    out = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=timeout, check=False)
+    assert out.returncode == 0, f"{cmd[0]} failed:\n{out.stdout[-2000:]}\n{out.stderr[-4000:]}"
+    return out
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("policy_e2e")
+    stage2 = build_fixture(root / "data", stages=("stage2",))["stage2"]
+    out = root / "train"
+    res = _run(
+        [
+            str(BIN / "lerobot-train"),
+            "--policy.type=muvla",
+            "--policy.stage=behavior_cloning",
+            "--dataset.repo_id=local/stage2",
+            f"--dataset.root={stage2}",
+            "--policy.push_to_hub=false",
+            "--policy.device=cpu",
+            *SMALL,
+            "--steps=3",
+            "--batch_size=4",
+            "--num_workers=0",
+            "--log_freq=1",
+            "--save_freq=3",
+            f"--output_dir={out}",
+        ]
+    )
+    log = res.stdout + res.stderr
+    accuracies = [float(a) for a in re.findall(r"action_accuracy:([0-9.]+)", log)]
+    assert len(accuracies) == 3 and all(0.0 <= a <= 1.0 for a in accuracies), log[-2000:]
+    assert re.search(r"loss_text:[0-9.]+", log)
+    ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    cfg = json.loads((ckpt / "config.json").read_text())
+    assert cfg["type"] == "muvla" and cfg["stage"] == "behavior_cloning" and cfg["map_size"] == 960
+    steps = [s["registry_name"] for s in json.loads((ckpt / "policy_preprocessor.json").read_text())["steps"]]
+    assert "muvla/online_map" in steps and "muvla/instruction_tokenizer" in steps
+    return ckpt
+
+
+def test_lerobot_eval_runs_the_trained_checkpoint(checkpoint, tmp_path):
+    _run(
+        [
+            str(BIN / "lerobot-eval"),
+            f"--policy.path={checkpoint}",
+            "--env.type=objectnav",
+            "--env.episode_length=6",
+            "--eval.n_episodes=1",
+            "--eval.batch_size=1",
+            "--policy.device=cpu",
+            f"--output_dir={tmp_path}",
+        ]
+    )
+    info = json.loads((tmp_path / "eval_info.json").read_text())
+    overall = info["overall"]
+    assert overall["n_episodes"] == 1 and 0.0 <= overall["pc_success"] <= 100.0
+
+
+def test_muvla_eval_checkpoint_reports_sr_spl(checkpoint):
+    res = _run(
+        [
+            str(BIN / "muvla-eval"),
+            "--checkpoint",
+            str(checkpoint.parents[2]),  # the lerobot-train output dir
+            "--split",
+            "val",
+            "--episodes",
+            "1",
+            "--json",
+        ]
+    )
+    summary = json.loads(res.stdout.strip().splitlines()[-1])
+    assert summary["agent"] == "policy:muvla" and summary["n_episodes"] == 1
+    assert 0.0 <= summary["success"] <= 1.0 and 0.0 <= summary["spl"] <= 1.0
