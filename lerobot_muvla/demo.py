@@ -1,25 +1,43 @@
-"""``make demo``: the project's main job, run end to end on what exists today.
+"""``make demo``: the project's main job, end to end on what exists today.
 
-Today that is the embedded ObjectNav simulator with its reference agents: it evaluates the oracle
-and the random baseline on pinned val episodes with the shared metrics, prints an SR/SPL table,
-and writes a top-down picture and an episode video. The later stages of the full pipeline
-(demonstrations, the three stage datasets, MUVLA training) are listed as not yet built.
+1. evaluate the non-learned agents (random, FBE, L3MVN-style, oracle) on pinned val episodes;
+2. collect a small mixed-quality demonstration set on train houses (dataset_scripts/collect.py);
+3. build the three stage datasets (dataset_scripts/build_stages.py);
+4. train MUVLA stage 2 briefly with ``lerobot-train`` (stages 1 and 3 are not built yet);
+5. evaluate the checkpoint with ``muvla-eval --checkpoint`` on the same episodes;
+then print an SR / SPL table with a MUVLA row and write a top-down picture and an episode video.
+The brief training is a smoke run of the real pipeline, not a trained navigator: its MUVLA row is
+what a few hundred steps on a few thousand frames give.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 
+REPO = Path(__file__).resolve().parents[1]
 NOT_YET_BUILT = [
-    "frontier (FBE) and L3MVN-style exploration agents (issue 5)",
-    "demonstration collection and the three stage datasets (issue 6)",
-    "the MUVLA policy, stage-2 training with lerobot-train and lerobot-eval (issue 7)",
-    "stages 1 and 3 and the ablations (issue 8)",
-    "the full reproduction tables (issue 9)",
+    "stage 1 (map understanding) and stage 3 (reward amplification) training and the ablations (issue 8)",
+    "the full-scale reproduction tables, `make reproduce` (issue 9)",
+    "hub push / pull (issue 10) and the second house distribution (issue 11)",
 ]
+
+
+def _run(cmd: list[str], log: Path) -> None:
+    """Run a pipeline command, its output in a log file; fail loudly with the log's tail."""
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "OMP_WAIT_POLICY": "PASSIVE"}
+    print("    $ " + " ".join(cmd), flush=True)
+    with open(log, "w") as f:
+        rc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, env=env, cwd=REPO).returncode
+    if rc != 0:
+        tail = log.read_text().splitlines()[-15:]
+        raise SystemExit(f"demo: command failed (rc {rc}), log {log}:\n" + "\n".join(tail))
 
 
 def _record_episode(episode, out_dir: Path) -> dict:
@@ -41,9 +59,8 @@ def _record_episode(episode, out_dir: Path) -> dict:
         frames.append(env.render())
         done = term or trunc
     png = out_dir / "oracle_episode_topdown.png"
-    save_topdown_png(
-        png, env.sim.world.house, path=[(x, y) for x, y, _ in env.sim.trajectory], goal_category=episode.goal
-    )
+    path = [(x, y) for x, y, _ in env.sim.trajectory]
+    save_topdown_png(png, env.sim.world.house, path=path, goal_category=episode.goal)
     video = out_dir / "oracle_episode.mp4"
     write_video(video, frames, fps=env.metadata["render_fps"])
     return {
@@ -57,7 +74,9 @@ def _record_episode(episode, out_dir: Path) -> dict:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="muvla-demo", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="outputs/demo")
-    p.add_argument("--episodes", type=int, default=50, help="pinned val episodes per agent")
+    p.add_argument("--episodes", type=int, default=30, help="pinned val episodes per agent")
+    p.add_argument("--demos", type=int, default=16, help="demonstration episodes to collect")
+    p.add_argument("--train-steps", type=int, default=200, help="lerobot-train steps for stage 2")
     args = p.parse_args(argv)
     from lerobot_muvla.agents import make_agent
     from lerobot_muvla.eval.metrics import aggregate
@@ -65,26 +84,99 @@ def main(argv: list[str] | None = None) -> int:
     from lerobot_muvla.sim.episodes import load_episodes, pinned_episode_file
 
     t0 = time.perf_counter()
-    out = Path(args.out)
+    out = Path(args.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
+    py = sys.executable
     episodes = load_episodes(pinned_episode_file("val"))[: args.episodes]
-    print(f"[1/2] evaluating agents on {len(episodes)} pinned val episodes")
+
+    print(f"[1/5] evaluating agents on {len(episodes)} pinned val episodes", flush=True)
     table = {}
-    for name in ("random", "oracle"):
+    for name in ("random", "fbe", "l3mvn", "oracle"):
         rows = evaluate(make_agent(name, seed=0), episodes)
         table[name] = {"agent": name, **aggregate(rows)}
         write_rows(out / f"eval_{name}", rows, table[name])
-    print("[2/2] recording an oracle episode (top-down picture and video)")
+
+    print(f"[2/5] collecting {args.demos} mixed-quality demonstrations on train houses", flush=True)
+    traj = out / "trajectories"
+    _run(
+        [
+            py,
+            "dataset_scripts/collect.py",
+            "--out",
+            str(traj),
+            "--episodes",
+            str(args.demos),
+            "--episodes-per-house",
+            "4",
+            "--seed",
+            "0",
+            "--no-progress",
+        ],
+        out / "collect.log",
+    )
+
+    print("[3/5] building the three stage datasets", flush=True)
+    stages = out / "stages"
+    _run(
+        [
+            py,
+            "dataset_scripts/build_stages.py",
+            "--trajectories",
+            str(traj),
+            "--out",
+            str(stages),
+            "--overwrite",
+            "--no-progress",
+        ],
+        out / "build_stages.log",
+    )
+
+    print(f"[4/5] training MUVLA stage 2 with lerobot-train ({args.train_steps} steps)", flush=True)
+    train = out / "train_stage2"
+    shutil.rmtree(train, ignore_errors=True)  # lerobot-train refuses an existing output_dir
+    _run(
+        [
+            str(Path(py).parent / "lerobot-train"),
+            f"--config_path={REPO / 'policies/stage2_behavior_cloning.json'}",
+            "--dataset.repo_id=local/stage2",
+            f"--dataset.root={stages / 'stage2'}",
+            f"--output_dir={train}",
+            f"--steps={args.train_steps}",
+            "--batch_size=16",
+            f"--save_freq={args.train_steps}",
+            "--log_freq=50",
+        ],
+        out / "train_stage2.log",
+    )
+
+    print(
+        "[5/5] evaluating the MUVLA checkpoint with the same metrics; recording an oracle episode", flush=True
+    )
+    _run(
+        [
+            str(Path(py).parent / "muvla-eval"),
+            "--checkpoint",
+            str(train),
+            "--episodes",
+            str(len(episodes)),
+            "--json",
+            "--out",
+            str(out / "eval_muvla"),
+        ],
+        out / "eval_muvla.log",
+    )
+    table["muvla (stage 2, smoke run)"] = json.loads((out / "eval_muvla" / "summary.json").read_text())
     longest = max(episodes, key=lambda e: e.geodesic_distance)  # the most to look at
     media = _record_episode(longest, out)
 
     print()
-    print(f"| agent  | SR    | SPL   | SoftSPL | DTG (m) |   ({len(episodes)} val episodes)")
-    print("|--------|-------|-------|---------|---------|")
+    print(
+        f"| agent                      | SR    | SPL   | SoftSPL | DTG (m) |   ({len(episodes)} val episodes)"
+    )
+    print("|----------------------------|-------|-------|---------|---------|")
     for name, s in table.items():
-        print(
-            f"| {name:<6} | {s['success']:.3f} | {s['spl']:.3f} | {s['soft_spl']:.3f}   | {s['distance_to_goal']:.2f}    |"
-        )
+        sr, spl, soft, dtg = s["success"], s["spl"], s["soft_spl"], s["distance_to_goal"]
+        print(f"| {name:<26} | {sr:.3f} | {spl:.3f} | {soft:.3f}   | {dtg:.2f}    |")
     print()
     print("Not built yet (the demo grows with them):")
     for item in NOT_YET_BUILT:
@@ -92,13 +184,16 @@ def main(argv: list[str] | None = None) -> int:
     summary = {
         "results": table,
         "media": media,
+        "datasets": str(stages),
+        "checkpoint": str(train),
         "out": str(out),
         "seconds": round(time.perf_counter() - t0, 1),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(
-        f"\nOutputs in {out}/: eval_*/episodes.jsonl, {Path(media['topdown_png']).name}, {Path(media['video']).name}"
+        f"\nOutputs in {out}/: eval_*/ (per-episode JSONL), trajectories/, stages/stage{{1,2,3}}/, train_stage2/,"
     )
+    print(f"  {Path(media['topdown_png']).name}, {Path(media['video']).name}, *.log, summary.json")
     print(json.dumps(summary))
     return 0
 
