@@ -81,3 +81,26 @@ def test_nearby_categories_by_distance_and_radius():
     assert near == [("bed", "chest_of_drawers")]
     assert nearby_categories(maps, [frontier], radius_cells=20, max_objects=1) == [("bed",)]
     assert nearby_categories(maps, [frontier], radius_cells=8, max_objects=4) == [("bed",)]
+
+
+def test_feed_forward_head_learns_room_priors_from_train_houses(prior):
+    from lerobot_muvla.agents.language_head import FeedForwardPrior, fit_logistic, train_room_sets
+
+    rooms = train_room_sets(1000, 1015)
+    assert len(rooms) > 60 and all(isinstance(r, frozenset) for r in rooms)
+    head = FeedForwardPrior(lm=prior, rooms=rooms, goals=["toilet", "bed"])
+    assert head.relevance("toilet", ["sink", "towel"]) > 1.0  # log-odds ratio, nats
+    assert head.relevance("toilet", ["sofa", "tv_monitor"]) < -1.0
+    assert head.relevance("bed", ["chest_of_drawers"]) > head.relevance("bed", ["appliances", "sink"])
+    assert head.relevance("bed", []) == 0.0
+    # The logistic fit itself: separable 1-d data gets a positive slope, balanced intercept ~0.
+    w, b = fit_logistic(np.array([[-2.0], [-1.0], [1.0], [2.0]]), np.array([0.0, 0.0, 1.0, 1.0]))
+    assert w[0] > 0.5 and abs(b) < 1e-6
+
+
+def test_roc_auc_counts_ties_as_half():
+    from lerobot_muvla.agents.prior_eval import roc_auc
+
+    assert roc_auc(np.array([0, 0, 1, 1]), np.array([0.1, 0.2, 0.8, 0.9])) == 1.0
+    assert roc_auc(np.array([0, 1, 0, 1]), np.array([0.1, 0.9, 0.8, 0.2])) == 0.75  # 3 of 4 pairs
+    assert roc_auc(np.array([0, 1]), np.array([0.5, 0.5])) == 0.5

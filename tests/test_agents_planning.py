@@ -139,3 +139,26 @@ def test_steer_turns_towards_the_target():
     assert planner.steer(10.0, 0.0, 0.0, math.radians(16)) == ACTION_TURN_LEFT  # +row = +y = left
     assert planner.steer(-10.0, 0.0, 0.0, math.radians(16)) == ACTION_TURN_RIGHT
     assert planner.steer(-10.0, -10.0, math.pi, math.radians(16)) == ACTION_TURN_LEFT
+
+
+def test_lattice_search_threads_a_gap_and_knows_when_there_is_none():
+    from lerobot_muvla.agents.lattice import lattice_actions
+
+    free = np.ones((60, 60), bool)
+    free[30, :] = False
+    free[30, 40:43] = True  # a 3-cell gap in a wall across the map
+    start_yaw = math.radians(10)  # headings 10 + 30k deg: 100 deg crosses the wall almost square
+    actions = lattice_actions(free, 20.5, 20.5, start_yaw, 45.0, 41.5, 2.0, 5.0, math.radians(30))
+    assert actions is not None and ACTION_MOVE_FORWARD in actions
+    # Replay: every forward segment stays in free cells and the end is at the goal.
+    r, c, yaw = 20.5, 20.5, start_yaw
+    for a in actions:
+        if a == ACTION_MOVE_FORWARD:
+            nr, nc = r + 5 * math.sin(yaw), c + 5 * math.cos(yaw)
+            assert planner.line_is_free(free, r, c, nr, nc)
+            r, c = nr, nc
+        else:
+            yaw += math.radians(30) if a == ACTION_TURN_LEFT else -math.radians(30)
+    assert math.hypot(r - 45.0, c - 41.5) <= 2.0
+    free[30, 40:43] = False
+    assert lattice_actions(free, 20.5, 20.5, start_yaw, 45.0, 41.5, 2.0, 5.0, math.radians(30)) is None

@@ -14,8 +14,10 @@ Why the defaults (tuned on train-split episodes, see docs/agents.md):
 - planning dilation = radius + 5 cm: the simulator blocks a move when the body (0.18 m) would touch
   an occupied cell; the margin absorbs mapping quantisation, and is dropped (radius, then less)
   when no path exists with it, as doorways may be tight. The simulator has the final say.
-- stop 0.9 m from a mapped goal cell: success needs a navigable cell within 1.0 m of the object;
-  mapped cells sit on the object's surface, at most ~7 cm off after the two grid quantisations.
+- stop 0.9 m from a mapped goal cell that is in sight: success needs a navigable cell within 1.0 m
+  of the object that sees it past any wall (ObjectNav's view points); mapped cells sit on the
+  object's surface, at most ~7 cm off after the two grid quantisations, and walls are told from
+  furniture by the agent's own layer of structure above the camera (layers.py).
 """
 
 from __future__ import annotations
@@ -30,7 +32,6 @@ from scipy import ndimage
 
 from lerobot_muvla.agents import planner
 from lerobot_muvla.agents.frontier import DEFAULT_MIN_FRONTIER_CELLS, Frontier, extract_frontiers
-from lerobot_muvla.agents.lattice import lattice_actions
 from lerobot_muvla.agents.layers import (
     filter_visible,
     mark_close_obstacles,
@@ -38,11 +39,10 @@ from lerobot_muvla.agents.layers import (
     project_label,
     project_tall_structure,
 )
+from lerobot_muvla.agents.recovery import RecoveryMixin
 from lerobot_muvla.constants import (
-    ACTION_MOVE_FORWARD,
     ACTION_STOP,
     ACTION_TURN_LEFT,
-    ACTION_TURN_RIGHT,
     AGENT_RADIUS,
     CATEGORY_INDEX,
     CELL_SIZE,
@@ -79,6 +79,7 @@ class ExplorerConfig:
     lattice_after_collisions: int = 2  # blocked moves within 12 steps that start a lattice search
     lattice_waypoint_m: float = 1.5
     lattice_radius_m: float = AGENT_RADIUS + 0.02  # body clearance for lattice moves
+    blocker_growth_cells: int = 1  # view blockers grown by this for line-of-sight checks
 
 
 @dataclass
@@ -92,7 +93,7 @@ class _Plan:
     origin: tuple[int, int]  # window offset in the map
 
 
-class ExplorerAgent:
+class ExplorerAgent(RecoveryMixin):
     """Map-based ObjectNav agent; subclasses define frontier_utility (higher is better)."""
 
     name = "explorer"
@@ -148,10 +149,6 @@ class ExplorerAgent:
         self.steps_since_progress = 0
         self.next_replan = 0
         self.stats = {"replans": 0, "collisions": 0, "escapes": 0, "lattice": 0}
-        self.on_reset(sim)
-
-    def on_reset(self, sim) -> None:
-        """Hook for subclasses (per-episode state)."""
 
     # --------------------------------------------------------------------- step
     def act(self, observation: dict) -> int:
@@ -200,83 +197,6 @@ class ExplorerAgent:
             return ACTION_STOP  # nothing left to explore and no reachable goal: give up honestly
         return self._follow(r, c, yaw)
 
-    # ---------------------------------------------------------------- collisions
-    def _check_collision(self, x: float, y: float, yaw: float) -> None:
-        if self.last_action != ACTION_MOVE_FORWARD or self.last_pose is None:
-            return
-        if math.hypot(x - self.last_pose[0], y - self.last_pose[1]) > 0.01:
-            self.collisions_in_row = 0
-            if not self.escape:  # retraced moves are not recorded again
-                self.moves.append(yaw)
-            return
-        # Blocked: the body touched something within ~0.45 m ahead. Mark a short wall across the
-        # heading so the dilated map closes that way, and replan.
-        cfg = self.config
-        self.stats["collisions"] += 1
-        self.collisions_in_row += 1
-        c, s, fwd = math.cos(yaw), math.sin(yaw), cfg.collision_mark_ahead_m
-        for lat in np.linspace(-cfg.collision_mark_half_width_m, cfg.collision_mark_half_width_m, 5):
-            row, col = self.mapper.pose_to_cell(x + fwd * c - lat * s, y + fwd * s + lat * c)
-            if 0 <= row < cfg.map_size and 0 <= col < cfg.map_size:
-                self.extra_obstacles[row, col] = 1
-        self.next_replan = self.steps
-        self.escape = []  # a manoeuvre that bumps is abandoned
-        if self.collisions_in_row >= cfg.max_collisions_before_escape:
-            self._start_escape()
-            self.collisions_in_row = 0
-        else:
-            self.recent_collisions = [t for t in self.recent_collisions if self.steps - t < 12] + [self.steps]
-            if len(self.recent_collisions) >= cfg.lattice_after_collisions and self.plan is not None:
-                self._lattice_escape(x, y, yaw)
-
-    def _lattice_escape(self, x: float, y: float, yaw: float) -> None:
-        """Search the action lattice on the map (lattice.py) to a waypoint ~1.5 m along the path."""
-        cfg = self.config
-        r, c = self._cont_cell(x, y)
-        path = self.plan.path
-        i, _ = self._nearest_on_path(r, c)
-        ahead = np.cumsum(np.r_[0.0, np.hypot(*np.diff(path[i:], axis=0).T)])
-        j = i + int(np.searchsorted(ahead, cfg.lattice_waypoint_m / CELL_SIZE))
-        gr, gc = path[min(j, len(path) - 1)]
-        pad = 20
-        w0, v0 = max(int(min(r, gr)) - pad, 0), max(int(min(c, gc)) - pad, 0)
-        w1 = min(int(max(r, gr)) + pad, cfg.map_size)
-        v1 = min(int(max(c, gc)) + pad, cfg.map_size)
-        obstacle = self.mapper.map[0, CH_OBSTACLE, w0:w1, v0:v1] | self.extra_obstacles[w0:w1, v0:v1]
-        free = planner.traversible_map(
-            obstacle, cfg.lattice_radius_m / CELL_SIZE, clear_at=(int(r) - w0, int(c) - v0)
-        )
-        actions = lattice_actions(
-            free, r - w0, c - v0, yaw, gr - w0, gc - v0, 0.2 / CELL_SIZE, self._step / CELL_SIZE, self._turn
-        )
-        if actions:
-            self.stats["lattice"] += 1
-            self.escape = actions
-            self.next_replan = self.steps + len(actions)
-
-    def _start_escape(self) -> None:
-        """Stuck despite replanning (an obstacle the map cannot see, or boxed in by marks): retrace
-        the last forward moves backwards. Each reversed move is a segment already driven, so it is
-        collision-free; headings stay on the start's turn-angle lattice, so the reverse heading is
-        always reachable by turning."""
-        self.stats["escapes"] += 1
-        moves = self.moves[-self.config.backtrack_moves :][::-1]
-        actions: list[int] = []
-        yaw = self.last_pose[2] if self.last_pose else 0.0
-        for heading in moves:
-            back = heading + math.pi
-            k = int(round(_wrap(back - yaw) / self._turn))
-            actions += [ACTION_TURN_LEFT] * k if k > 0 else [ACTION_TURN_RIGHT] * (-k)
-            actions.append(ACTION_MOVE_FORWARD)
-            yaw = back
-        if moves:
-            del self.moves[-len(moves) :]
-        else:  # nothing driven yet: turn away to a random side
-            turn = ACTION_TURN_LEFT if self.rng.random() < 0.5 else ACTION_TURN_RIGHT
-            actions = [turn, turn, turn, ACTION_MOVE_FORWARD]
-        self.escape = actions
-        self.next_replan = self.steps + len(actions)
-
     # ------------------------------------------------------------------ planning
     def _cont_cell(self, x: float, y: float) -> tuple[float, float]:
         half = self.config.map_size // 2
@@ -289,7 +209,7 @@ class ExplorerAgent:
         r0, r1 = max(int(r) - radius, 0), min(int(r) + radius + 1, m)
         c0, c1 = max(int(c) - radius, 0), min(int(c) + radius + 1, m)
         goal = self.goal_map[r0:r1, c0:c1] | self.mapper.map[0, CH_CATEGORY0 + self.goal_index, r0:r1, c0:c1]
-        blockers = _grow(self.view_blockers[r0:r1, c0:c1])
+        blockers = _grow(self.view_blockers[r0:r1, c0:c1], self.config.blocker_growth_cells)
         return nearest_visible(np.ascontiguousarray(goal), blockers, r - r0, c - c0, radius) * CELL_SIZE
 
     def _window(self, r: int, c: int) -> tuple[int, int, int, int]:
@@ -349,10 +269,12 @@ class ExplorerAgent:
         kind, (tr, tc) = choice
         target = (tr + w0, tc + v0)
         old = self.plan
+        # A new frontier restarts the progress clock; an object target that merely moves as more of
+        # the object is mapped does not (else an unreachable object is chased forever).
         if (
             old is None
             or kind != old.kind
-            or abs(target[0] - old.target[0]) + abs(target[1] - old.target[1]) > 10
+            or (kind == "frontier" and abs(target[0] - old.target[0]) + abs(target[1] - old.target[1]) > 10)
         ):
             self.best_target_dist, self.steps_since_progress = math.inf, 0
         path = field.path_to(tr, tc) + np.array([w0, v0])
@@ -375,7 +297,8 @@ class ExplorerAgent:
         # Only cells that see their nearest goal cell count (ObjectNav's view-point rule).
         _, (nearest_r, nearest_c) = ndimage.distance_transform_edt(~goal, return_indices=True)
         w0, v0 = origin
-        blockers = _grow(self.view_blockers[w0 : w0 + goal.shape[0], v0 : v0 + goal.shape[1]])
+        view = self.view_blockers[w0 : w0 + goal.shape[0], v0 : v0 + goal.shape[1]]
+        blockers = _grow(view, self.config.blocker_growth_cells)
         rows, cols = np.nonzero(filter_visible(near, nearest_r, nearest_c, blockers))
         if self.blacklist:
             keep = self._far_from_blacklist(rows + origin[0], cols + origin[1])
@@ -463,11 +386,9 @@ class ExplorerAgent:
         return planner.steer(tr - r, tc - c, yaw, math.radians(cfg.heading_tolerance_deg))
 
 
-def _grow(blockers: np.ndarray) -> np.ndarray:
-    """Blockers grown by one cell: mapped walls may sit a cell off, and standing under a door's
-    lintel hides everything (the simulator's line of sight starts in the agent's own cell)."""
-    return cv2.dilate(np.ascontiguousarray(blockers), np.ones((3, 3), np.uint8))
-
-
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
+def _grow(blockers: np.ndarray, cells: int) -> np.ndarray:
+    """Blockers grown by a margin: mapped walls may sit a cell off, a sight line that grazes a
+    door jamb counts as blocked, and standing under a door's lintel hides everything (the
+    simulator's line of sight starts in the agent's own cell)."""
+    k = 2 * cells + 1
+    return cv2.dilate(np.ascontiguousarray(blockers), np.ones((k, k), np.uint8))

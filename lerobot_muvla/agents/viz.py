@@ -34,9 +34,9 @@ def agent_map_image(agent, pad: int = 10, scale: int = 2) -> np.ndarray:
     img = np.empty(grid.shape[1:] + (3,), np.uint8)
     img[:] = COLORS["unexplored"]
     img[grid[CH_EXPLORED] > 0] = COLORS["explored"]
-    img[grid[CH_CATEGORY0:].max(0) > 0] = COLORS["object"]
     img[grid[CH_OBSTACLE] > 0] = COLORS["obstacle"]
     img[agent.extra_obstacles > 0] = COLORS["marks"]
+    img[grid[CH_CATEGORY0:].max(0) > 0] = COLORS["object"]
     obstacle = grid[CH_OBSTACLE] | agent.extra_obstacles
     trav = planner.traversible_map(obstacle, AGENT_RADIUS / CELL_SIZE)
     for f in extract_frontiers(grid[CH_EXPLORED], obstacle, trav, agent.config.min_frontier_cells):
