@@ -9,26 +9,30 @@ import torch
 from lerobot_muvla.model.network import MUVLANetwork, MUVLANetworkConfig
 from lerobot_muvla.model.tokenizer import load_tokenizer
 
+# A few-hundred-thousand-parameter network on 64x64 images: fast enough to train in a test.
+# Shared by the network tests and the policy tests (MUVLAConfig takes the same field names).
+TINY_FIELDS = dict(
+    obs_encoder_weights=None,
+    image_size=64,
+    map_image_size=64,
+    map_dim=32,
+    map_layers=1,
+    map_heads=2,
+    qformer_queries=4,
+    qformer_layers=1,
+    qformer_heads=2,
+    fusion_layers=1,
+    fusion_heads=2,
+    llm_hidden_size=64,
+    llm_layers=2,
+    llm_heads=2,
+    llm_intermediate_size=128,
+)
+
 
 def tiny_config(**overrides) -> MUVLANetworkConfig:
-    """A few-hundred-thousand-parameter network on 64x64 images: fast enough to train in a test."""
-    fields = dict(
-        obs_encoder_weights=None,
-        image_size=64,
-        map_image_size=64,
-        map_dim=32,
-        map_layers=1,
-        map_heads=2,
-        qformer_queries=4,
-        qformer_layers=1,
-        qformer_heads=2,
-        fusion_layers=1,
-        fusion_heads=2,
-        llm_hidden_size=64,
-        llm_layers=2,
-        llm_heads=2,
-        llm_intermediate_size=128,
-    )
+    """The TINY_FIELDS network config, with overrides."""
+    fields = dict(TINY_FIELDS)
     fields.update(overrides)
     return MUVLANetworkConfig(**fields)
 

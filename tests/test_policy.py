@@ -17,25 +17,9 @@ import lerobot_muvla.lerobot_plugin  # noqa: F401  (registers muvla with LeRobot
 from lerobot_muvla.configuration_muvla import MAP_KEY, RGB_KEY, STATE_KEY, MUVLAConfig
 from lerobot_muvla.model.tokenizer import load_tokenizer
 from lerobot_muvla.modeling_muvla import MUVLAPolicy
+from tests.model_helpers import TINY_FIELDS
 
-TINY = dict(
-    obs_encoder_weights=None,
-    image_size=64,
-    map_image_size=64,
-    map_dim=32,
-    map_layers=1,
-    map_heads=2,
-    qformer_queries=4,
-    qformer_layers=1,
-    qformer_heads=2,
-    fusion_layers=1,
-    fusion_heads=2,
-    llm_hidden_size=64,
-    llm_layers=2,
-    llm_heads=2,
-    llm_intermediate_size=128,
-    device="cpu",
-)
+TINY = dict(TINY_FIELDS, device="cpu")
 
 
 def tiny_config(with_map: bool = True, **overrides) -> MUVLAConfig:
