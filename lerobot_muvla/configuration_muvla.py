@@ -265,42 +265,14 @@ class MUVLAConfig(PreTrainedConfig):
         return list(range(self.rtg_horizon)) if self.stage == "reward_amplification" else None
 
     def network_kwargs(self) -> dict:
-        """The MUVLANetworkConfig fields this config sets."""
-        names = (
-            "image_size",
-            "map_image_size",
-            "n_history",
-            "chunk_size",
-            "obs_encoder",
-            "obs_encoder_weights",
-            "current_obs_pool",
-            "history_obs_pool",
-            "use_map",
-            "map_patch_size",
-            "map_dim",
-            "map_layers",
-            "map_heads",
-            "qformer_queries",
-            "qformer_layers",
-            "qformer_heads",
-            "fusion_layers",
-            "fusion_heads",
-            "mlp_ratio",
-            "dropout",
-            "llm_name_or_path",
-            "llm_type",
-            "llm_hidden_size",
-            "llm_layers",
-            "llm_heads",
-            "llm_kv_heads",
-            "llm_intermediate_size",
-            "llm_max_position_embeddings",
-            "llm_attn_implementation",
-            "tokenizer_name_or_path",
-            "vocab_size",
-            "reward_head_hidden",
-            "map_understanding_with_obs",
-        )
+        """The MUVLANetworkConfig fields this config sets: every field the two share by name (so a
+        new network field only needs adding here once), plus the reward head decided by the stage."""
+        import dataclasses
+
+        from lerobot_muvla.model.network import MUVLANetworkConfig  # local: keeps config import light
+
+        ours = {f.name for f in dataclasses.fields(self)}
+        names = [f.name for f in dataclasses.fields(MUVLANetworkConfig) if f.name in ours]
         kwargs = {n: getattr(self, n) for n in names}
         kwargs["with_reward_head"] = self.stage == "reward_amplification" and self.use_reward_head
         return kwargs
