@@ -23,6 +23,7 @@ DEPTH_KEY = "observation.depth"
 SEMANTIC_KEY = "observation.semantic"
 DESCRIPTION_IDS_KEY = "observation.text.description_ids"
 COT_IDS_KEY = "observation.text.cot_ids"
+REWARD_KEY = "next.reward"
 
 
 @PreTrainedConfig.register_subclass("muvla")

@@ -7,7 +7,13 @@ Batches (after processor_muvla's pre-processor), with history from ``observation
     observation.images.map       (B, 4, 3, S, S)                the map at t is [:, -1]
     observation.language.tokens  (B, L) long (+ .attention_mask) the instruction, from ``task``
     observation.text.description_ids (B, 4, L_d) long           D_t at t is [:, -1], mask ids != 0
+    observation.text.cot_ids     (B, 4, L_c) long               stage 1: the CoT at t is [:, -1]
     action                       (B, 4) float ids (+ action_is_pad (B, 4))
+    next.reward                  (B, K) float (+ next.reward_is_pad)  stage 3: R_t..R_{t+K-1}
+
+Stage objectives (``forward``): stage 1 the next-token loss on D_t and the CoT from the map alone;
+stage 2 the teacher-forced action loss plus auxiliary D_t text; stage 3 the reward-weighted action
+loss w(RTG_t) * L_BC plus lambda * the expectile loss of the reward head's RTG prediction.
 
 At inference (``select_action``) only the current frame arrives (B, 3, H, W): the policy keeps the
 last ``n_history`` frames itself and an action queue of ``n_action_steps``; ``reset()`` clears both
@@ -28,7 +34,15 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.utils.constants import ACTION, OBS_LANGUAGE_ATTENTION_MASK, OBS_LANGUAGE_TOKENS
 from torch import Tensor
 
-from lerobot_muvla.configuration_muvla import DESCRIPTION_IDS_KEY, MAP_KEY, RGB_KEY, MUVLAConfig
+from lerobot_muvla.configuration_muvla import (
+    COT_IDS_KEY,
+    DESCRIPTION_IDS_KEY,
+    MAP_KEY,
+    REWARD_KEY,
+    RGB_KEY,
+    MUVLAConfig,
+)
+from lerobot_muvla.model.losses import expectile_loss, reward_weights, rtg_from_rewards
 from lerobot_muvla.model.network import MUVLANetwork, MUVLANetworkConfig
 
 logger = logging.getLogger(__name__)
@@ -49,25 +63,38 @@ class MUVLAPolicy(PreTrainedPolicy):
             )
         super().__init__(config)
         config.validate_features()
-        if dataset_meta is not None:
-            self._adopt_dataset_map_settings(dataset_meta)
         self.config = config
+        if dataset_meta is not None:
+            self._adopt_dataset_settings(dataset_meta)
         self.model = MUVLANetwork(MUVLANetworkConfig(**config.network_kwargs()))
         self.model.set_stage(config.stage)
-        self._losses = {"behavior_cloning": self._behavior_cloning_loss}
+        self._losses = {
+            "map_understanding": self._map_understanding_loss,
+            "behavior_cloning": self._behavior_cloning_loss,
+            "reward_amplification": self._reward_amplification_loss,
+        }
         self.reset()
 
     # ------------------------------------------------------------------ setup
-    def _adopt_dataset_map_settings(self, dataset_meta) -> None:
-        """Map settings from the dataset's meta/muvla.json, so inference maps as the data were built."""
+    def _adopt_dataset_settings(self, dataset_meta) -> None:
+        """Map settings from the dataset's meta/muvla.json, so inference maps as the data were built;
+        in stage 3 also check that next.reward holds the reward type the config asks for."""
         root = getattr(dataset_meta, "root", None)
         path = Path(root) / "meta" / "muvla.json" if root is not None else None
         if path is None or not path.is_file():
             logger.warning("no meta/muvla.json in the dataset: the online map keeps the config's settings")
             return
-        settings = json.loads(path.read_text()).get("map")
-        if settings:
-            self.config.set_map_settings(settings)
+        info = json.loads(path.read_text())
+        if info.get("map"):
+            self.config.set_map_settings(info["map"])
+        stored = (info.get("reward") or {}).get("next.reward")
+        if self.config.stage == "reward_amplification" and stored and stored != self.config.reward_type:
+            raise ValueError(
+                f"--policy.reward_type={self.config.reward_type!r}, but {path} says this dataset's "
+                f"next.reward holds {stored!r}: rebuild stage 3 with "
+                f"`dataset_scripts/build_stages.py --stages stage3 --reward {self.config.reward_type}` "
+                "or set --policy.reward_type to match"
+            )
 
     def get_optim_params(self) -> list[torch.nn.Parameter]:
         """Only what the stage trains (E_obs never does; see MUVLANetwork.set_stage)."""
@@ -178,13 +205,58 @@ class MUVLAPolicy(PreTrainedPolicy):
     # ------------------------------------------------------------------ training
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """The loss of the configured stage and loggable floats."""
-        loss_fn = self._losses.get(self.config.stage)
-        if loss_fn is None:
-            raise NotImplementedError(
-                f"stage {self.config.stage!r} is not implemented yet (only 'behavior_cloning' is); "
-                "stages 1 and 3 come with the next issue"
+        return self._losses[self.config.stage](batch)
+
+    def _map_understanding_loss(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        """Stage 1: next-token loss on D_t (prompt: the instruction) and on the CoT (prompt: the
+        instruction and <sep>), conditioned on the map alone (E_obs is not even run); the mean of
+        the enabled targets (ablation switches use_description / use_cot)."""
+        cfg = self.config
+        ids, mask = self._instruction(batch)
+        map_image = self._map_image(batch)
+        obs = {}
+        if cfg.map_understanding_with_obs:
+            inputs = self._model_inputs(batch)
+            obs = {k: inputs[k] for k in ("rgb_history", "history_pad", "rgb")}
+        losses, info = [], {}
+        for name, key, enabled in (
+            ("description", DESCRIPTION_IDS_KEY, cfg.use_description),
+            ("cot", COT_IDS_KEY, cfg.use_cot),
+        ):
+            if not enabled:
+                continue
+            target = self._text_target(batch, key, f"--policy.use_{name}=false")
+            if target is None:
+                continue
+            prompt_ids, prompt_mask = (ids, mask) if name == "description" else self._cot_prompt(ids, mask)
+            out = self.model.forward_text(map_image, prompt_ids, prompt_mask, *target, **obs)
+            losses.append(out["loss"])
+            info[f"loss_{name}"] = float(out["loss"].detach())
+            info[f"{name}_token_accuracy"] = float(out["token_accuracy"])
+        if not losses:
+            raise ValueError("stage 1 batch has no text target: every description / CoT is empty")
+        return torch.stack(losses).mean(), info
+
+    def _text_target(self, batch: dict, key: str, switch: str) -> tuple[Tensor, Tensor] | None:
+        """(ids, mask) of a text column at t, trimmed to the longest text; None if all empty."""
+        if key not in batch:
+            raise KeyError(
+                f"stage {self.config.stage!r} needs {key!r}, which the batch lacks (got {sorted(batch)}); "
+                f"build stage 1 with dataset_scripts/build_stages.py, or switch it off with {switch}"
             )
-        return loss_fn(batch)
+        ids = batch[key]
+        ids = (ids[:, -1] if ids.ndim == 3 else ids).long()
+        mask = ids != 0
+        keep = mask.any(dim=0)
+        if not bool(keep.any()):
+            return None
+        return ids[:, keep], mask[:, keep]
+
+    def _cot_prompt(self, ids: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
+        """The instruction followed by <sep>: tells the LLM to reason (CoT) rather than describe."""
+        sep = self.model.sep_token_id
+        col = torch.full((ids.shape[0], 1), sep, dtype=ids.dtype, device=ids.device)
+        return torch.cat([ids, col], dim=1), torch.cat([mask.bool(), torch.ones_like(col, dtype=torch.bool)], 1)
 
     def _behavior_cloning_loss(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Stage 2: L_BC (teacher-forced CE on the next chunk_size actions) + w * L_text(D_t) on a
@@ -200,6 +272,66 @@ class MUVLAPolicy(PreTrainedPolicy):
             info["loss_text"] = float(text["loss"].detach())
             info["text_token_accuracy"] = float(text["token_accuracy"])
         return loss, info
+
+    def _reward_amplification_loss(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        """Stage 3: mean_i w(RTG_i) * L_BC,i + lambda * L_expectile(RTG_hat, RTG), RTG_t from the
+        next.reward window (gamma, padding past the episode end adds nothing). The instant-reward
+        ablation uses R_t alone (K = 1). Auxiliary D_t text as in stage 2."""
+        cfg = self.config
+        rtg = self.returns_to_go(batch)
+        inputs = self._model_inputs(batch)
+        actions, pad = self._action_targets(batch)
+        out = self.model.forward_actions(**inputs, actions=actions, action_pad=pad)
+        weights = reward_weights(rtg, cfg.reward_weighting)
+        has_steps = (~pad).any(dim=1) if pad is not None else torch.ones_like(rtg, dtype=torch.bool)
+        weighted = (weights * out["loss_per_sample"] * has_steps).sum() / has_steps.sum().clamp(min=1)
+        loss = weighted
+        info = {
+            "loss_bc": float(out["loss"].detach()),
+            "loss_weighted_bc": float(weighted.detach()),
+            "action_accuracy": float(out["accuracy"]),
+            "rtg_mean": float(rtg.mean()),
+            "weight_mean": float(weights.mean()),
+        }
+        if "rtg" in out:
+            loss_rtg = expectile_loss(out["rtg"], rtg, cfg.rtg_tau)
+            loss = loss + cfg.rtg_lambda * loss_rtg
+            info["loss_rtg"] = float(loss_rtg.detach())
+            info["rtg_mae"] = float((out["rtg"].detach() - rtg).abs().mean())
+        text = self._auxiliary_text_loss(batch, inputs)
+        if text is not None:
+            loss = loss + cfg.text_loss_weight * text["loss"]
+            info["loss_text"] = float(text["loss"].detach())
+        return loss, info
+
+    def returns_to_go(self, batch: dict[str, Tensor]) -> Tensor:
+        """RTG_t (B,) from next.reward (B, K) and its pad mask (episode end)."""
+        if REWARD_KEY not in batch:
+            raise KeyError(
+                f"stage 'reward_amplification' needs {REWARD_KEY!r} (R_t..R_t+K-1 through "
+                f"reward_delta_indices); the batch has {sorted(batch)}: train on the stage-3 dataset"
+            )
+        rewards = batch[REWARD_KEY].float()
+        pad = batch.get(f"{REWARD_KEY}_is_pad")
+        if rewards.ndim == 1:
+            rewards = rewards[:, None]
+            pad = None if pad is None else pad.reshape(-1, 1)
+        if rewards.shape[1] != self.config.rtg_horizon:
+            raise ValueError(
+                f"{REWARD_KEY}: expected (B, {self.config.rtg_horizon}) from reward_delta_indices, "
+                f"got {tuple(rewards.shape)}"
+            )
+        if self.config.reward_type == "instant":
+            rewards, pad = rewards[:, :1], None if pad is None else pad[:, :1]
+        if not bool(torch.isfinite(rewards).all()):
+            raise ValueError(f"{REWARD_KEY} holds non-finite values; run dataset_scripts/check.py on the dataset")
+        return rtg_from_rewards(rewards, self.config.rtg_gamma, pad)
+
+    @torch.no_grad()
+    def predict_rtg(self, batch: dict[str, Tensor]) -> Tensor:
+        """The reward head's RTG estimate (B,) for a training-style batch: diagnostics only."""
+        self.eval()
+        return self.model.predict_rtg(**self._model_inputs(batch))
 
     def _auxiliary_text_loss(self, batch: dict, inputs: dict) -> dict | None:
         cfg = self.config

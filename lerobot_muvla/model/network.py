@@ -143,6 +143,7 @@ class MUVLANetwork(nn.Module):
         self.pad_token_id = tokenizer.pad_token_id
         self.bos_token_id = tokenizer.bos_token_id
         self.eos_token_id = tokenizer.eos_token_id
+        self.sep_token_id = tokenizer.sep_token_id
         vocab_size = cfg.vocab_size or -(-len(tokenizer) // 64) * 64
 
         self.obs_encoder = build_obs_encoder(cfg.obs_encoder, cfg.image_size, cfg.obs_encoder_weights)
