@@ -43,7 +43,7 @@ from lerobot_muvla.configuration_muvla import (
     MUVLAConfig,
 )
 from lerobot_muvla.model.losses import expectile_loss, reward_weights, rtg_from_rewards
-from lerobot_muvla.model.network import MUVLANetwork, MUVLANetworkConfig
+from lerobot_muvla.model.network import EncodedFrames, MUVLANetwork, MUVLANetworkConfig
 
 logger = logging.getLogger(__name__)
 
@@ -358,34 +358,36 @@ class MUVLAPolicy(PreTrainedPolicy):
         )
 
     # ------------------------------------------------------------------ inference
-    def _inference_inputs(self, batch: dict) -> dict[str, Tensor]:
-        """Network inputs from the current frame and the policy's own history."""
+    def _inference_inputs(self, batch: dict) -> dict:
+        """Network inputs from the current frame and the policy's own history, as E_obs tokens:
+        each frame was encoded once when it arrived (E_obs is frozen), not once per decision."""
         n = self.config.n_history
         frames = list(self._frames)
         current = frames[-1]
         past = frames[:-1][-n:]
         b = current.shape[0]
         missing = n - len(past)
-        blank = torch.zeros_like(current)
+        blank = torch.zeros_like(current)  # padded slots get exactly zero attention weight
         rgb_history = torch.stack([blank] * missing + past, dim=1)
         pad = torch.tensor([True] * missing + [False] * len(past), device=current.device).expand(b, n)
         ids, mask = self._instruction(batch)
         return {
-            "rgb_history": rgb_history,
+            "rgb_history": EncodedFrames(rgb_history),
             "history_pad": pad,
-            "rgb": current,
+            "rgb": EncodedFrames(current),
             "map_image": self._map_image(batch),
             "instruction_ids": ids,
             "instruction_mask": mask,
         }
 
     def _push_frame(self, batch: dict) -> None:
+        """Encode the current frame (B, 3, H, W) with E_obs and remember its tokens."""
         rgb = batch[RGB_KEY]
         rgb = rgb[:, -1] if rgb.ndim == 5 else rgb
         rgb = self._frames_tensor(rgb, self.config.image_size)
         if self._frames and self._frames[-1].shape[0] != rgb.shape[0]:
             self.reset()  # a different number of envs: a different rollout
-        self._frames.append(rgb)
+        self._frames.append(self.model.encode_frames(rgb))
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:

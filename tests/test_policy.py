@@ -1,4 +1,4 @@
-"""MUVLAPolicy (stage 2) and its processors: shapes, the BC loss, freezing, save/load, clear errors,
+"""MUVLAPolicy (stage 2; stages 1 and 3 in test_policy_stages.py) and its processors: shapes, the BC loss, freezing, save/load, clear errors,
 overfitting, and the online map emptied at a new episode. Tiny configs on 64x64 images."""
 
 from __future__ import annotations
@@ -101,9 +101,38 @@ def test_shapes_and_action_queue():
     assert len(calls) == 2  # a new chunk every n_action_steps = 4 calls
     # The policy's own history: first decision has no past frames, the second has all three.
     assert calls[0]["history_pad"].all() and not calls[1]["history_pad"].any()
-    torch.testing.assert_close(calls[1]["rgb_history"][:, -1], batch[RGB_KEY][:, 3])
+    # History arrives as E_obs tokens, each frame encoded once: t-1 of the 2nd decision is frame 3.
+    expected = policy.model.encode_frames(batch[RGB_KEY][:, 3])
+    torch.testing.assert_close(calls[1]["rgb_history"].tokens[:, -1], expected)
     policy.reset()
     assert len(policy._frames) == 0 and len(policy._action_queue) == 0
+
+
+def test_cached_frame_tokens_decide_exactly_as_raw_frames():
+    """select_action's per-frame E_obs tokens give the same chunk as encoding the images again."""
+    policy = tiny_policy()
+    batch = train_batch(4, seed=3)
+    policy.reset()
+    cached = []
+    generate = policy.model.generate_actions
+    policy.model.generate_actions = lambda **kw: cached.append(generate(**kw)) or cached[-1]
+    for t in range(4):
+        policy._action_queue.clear()
+        policy.select_action(inference_obs(batch, t))
+    policy.model.generate_actions = generate
+    # The same decision at t = 3 from images: three real history frames, none padded.
+    inputs = policy._model_inputs(batch)
+    assert not inputs["history_pad"][1:].any()
+    raw = generate(**{**inputs, "history_pad": torch.zeros_like(inputs["history_pad"])})
+    torch.testing.assert_close(cached[-1], raw)
+    tokens = policy._inference_inputs(inference_obs(batch, 3))
+    pooled = policy.model.encode_observations(
+        tokens["rgb_history"], tokens["history_pad"], tokens["rgb"]
+    )
+    direct = policy.model.encode_observations(
+        inputs["rgb_history"], torch.zeros_like(inputs["history_pad"]), inputs["rgb"]
+    )
+    torch.testing.assert_close(pooled, direct)
 
 
 def test_bc_loss_matches_hand_computed_cross_entropy():
@@ -335,7 +364,7 @@ def test_config_round_trip_keeps_map_settings(tmp_path):
     assert tiny_config(stage="reward_amplification", rtg_horizon=5).reward_delta_indices == [0, 1, 2, 3, 4]
     with pytest.raises(ValueError, match="unknown map settings"):
         cfg.set_map_settings({"map_sz": 3})
-    with pytest.raises(NotImplementedError, match="map_understanding"):
+    with pytest.raises(KeyError, match="cot_ids"):  # a stage-2 batch cannot train stage 1
         tiny_policy(stage="map_understanding").forward(train_batch(2))
 
 

@@ -4,12 +4,20 @@ The LeRobot policy (configuration_muvla / modeling_muvla) wraps MUVLANetwork; se
 """
 
 from lerobot_muvla.model.losses import bc_loss, expectile_loss, reward_weights, rtg_from_rewards
-from lerobot_muvla.model.network import PARTS, STAGES, TRAINABLE_PARTS, MUVLANetwork, MUVLANetworkConfig
+from lerobot_muvla.model.network import (
+    PARTS,
+    STAGES,
+    TRAINABLE_PARTS,
+    EncodedFrames,
+    MUVLANetwork,
+    MUVLANetworkConfig,
+)
 from lerobot_muvla.model.obs_encoder import build_obs_encoder, load_obs_encoder, save_obs_encoder
 from lerobot_muvla.model.obs_pretrain import pretrain_obs_encoder
 from lerobot_muvla.model.tokenizer import build_tokenizer, decode_text, load_tokenizer
 
 __all__ = [
+    "EncodedFrames",
     "MUVLANetwork",
     "MUVLANetworkConfig",
     "PARTS",

@@ -119,6 +119,22 @@ class MUVLANetworkConfig:
             raise ValueError(f"MUVLANetworkConfig.dropout must lie in [0, 1), got {self.dropout}")
 
 
+class EncodedFrames:
+    """Frames already passed through E_obs: (..., g*g, obs_dim) grid tokens, unpooled.
+
+    E_obs is frozen, so a frame's tokens never change: at inference the policy encodes each frame
+    once when it arrives and hands the history back as tokens instead of re-encoding four frames per
+    decision. Accepted wherever ``rgb`` / ``rgb_history`` images are.
+    """
+
+    def __init__(self, tokens: torch.Tensor):
+        self.tokens = tokens
+
+    @property
+    def shape(self) -> torch.Size:
+        return self.tokens.shape
+
+
 def _check_images(name: str, x: torch.Tensor, shape: tuple) -> torch.Tensor:
     """Clear errors for the usual input mistakes (uint8 / HWC / wrong size), naming the argument."""
     if not isinstance(x, torch.Tensor):
@@ -274,21 +290,39 @@ class MUVLANetwork(nn.Module):
     ) -> torch.Tensor:
         """F_obs = [G_H(E_obs(history)), pooled E_obs(current)]: (B, n_queries + n_current_tokens, obs_dim)."""
         cfg = self.cfg
-        s = cfg.image_size
-        rgb = _check_images("rgb", rgb, (None, 3, s, s))
         b = rgb.shape[0]
-        rgb_history = _check_images("rgb_history", rgb_history, (b, cfg.n_history, 3, s, s))
         if history_pad.shape != (b, cfg.n_history):
             raise ValueError(
                 f"history_pad: expected shape ({b}, {cfg.n_history}), got {tuple(history_pad.shape)}"
             )
-        # History frames first (sample-major, oldest first), then the current frames: one encoder call.
-        frames = torch.cat([rgb_history.flatten(0, 1), rgb], dim=0)
-        with torch.no_grad():  # E_obs is frozen in every stage
-            tokens = self.obs_encoder(frames)
+        if isinstance(rgb, EncodedFrames) != isinstance(rgb_history, EncodedFrames):
+            raise TypeError("rgb and rgb_history must both be images or both be EncodedFrames")
+        if isinstance(rgb, EncodedFrames):
+            grid, dim = self.obs_encoder.grid_size ** 2, self.obs_encoder.feature_dim
+            for name, x, shape in (
+                ("rgb", rgb, (b, grid, dim)),
+                ("rgb_history", rgb_history, (b, cfg.n_history, grid, dim)),
+            ):
+                if tuple(x.shape) != shape:
+                    raise ValueError(f"{name}: expected EncodedFrames of shape {shape}, got {tuple(x.shape)}")
+            tokens = torch.cat([rgb_history.tokens.flatten(0, 1), rgb.tokens], dim=0)
+        else:
+            s = cfg.image_size
+            rgb = _check_images("rgb", rgb, (None, 3, s, s))
+            rgb_history = _check_images("rgb_history", rgb_history, (b, cfg.n_history, 3, s, s))
+            # History frames first (sample-major, oldest first), then the current ones: one encoder call.
+            tokens = self.encode_frames(torch.cat([rgb_history.flatten(0, 1), rgb], dim=0))
         history = self._pool_grid(tokens[: b * cfg.n_history], cfg.history_obs_pool)
         history = self.qformer(history.view(b, cfg.n_history, *history.shape[1:]), history_pad)
         return torch.cat([history, self._pool_grid(tokens[b * cfg.n_history :], cfg.current_obs_pool)], dim=1)
+
+    def encode_frames(self, frames: torch.Tensor) -> torch.Tensor:
+        """E_obs(frames): (N, 3, s, s) float images -> (N, g*g, obs_dim) tokens, without gradient
+        (E_obs is frozen in every stage)."""
+        s = self.cfg.image_size
+        frames = _check_images("frames", frames, (None, 3, s, s))
+        with torch.no_grad():
+            return self.obs_encoder(frames)
 
     def _pool_grid(self, tokens: torch.Tensor, k: int) -> torch.Tensor:
         """Average-pool (N, g*g, D) row-major grid tokens by k in each direction."""
