@@ -1,0 +1,177 @@
+"""Does a stage-1 model read the map? Facts it states about held-out maps, scored against the truth.
+
+For frames of a stage-1 dataset the model was not trained on, the policy's LLM writes the map
+description D_t from the map image (greedy, prompt = the instruction, as in training); the
+"Objects: ..." sentence is parsed back into (category, direction, distance bucket) facts
+(``mapping.describe.parse_object_facts``) and compared with the frame's ground-truth MapFacts
+(``text.facts``). Two controls separate map reading from a learnt text prior: the same model given
+the map of another frame (``shuffled``), and given an empty map image (``blank``). A model that
+reads the map scores far higher on the true map than on either control.
+
+    python -m lerobot_muvla.eval.map_understanding --checkpoint CKPT --dataset DATA/stage1 --frames 200 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+CONDITIONS = ("map", "shuffled", "blank")
+
+Fact = tuple[str, str, str]
+
+
+def truth_facts(facts_json: str) -> set[Fact]:
+    """(category, direction, distance bucket) of every object group in a text.facts JSON."""
+    return {(o["category"], o["direction"], o["distance"]) for o in json.loads(facts_json)["objects"]}
+
+
+def stated_facts(text: str) -> set[Fact]:
+    from lerobot_muvla.mapping.describe import parse_object_facts
+
+    return {(c, d, b) for c, d, b, _ in parse_object_facts(text)}
+
+
+def score(stated: list[set[Fact]], truth: list[set[Fact]]) -> dict[str, float]:
+    """Micro precision / recall / F1 over facts, and the same on categories alone."""
+    if len(stated) != len(truth):
+        raise ValueError(f"{len(stated)} stated fact sets for {len(truth)} truths")
+
+    def prf(pairs) -> tuple[float, float, float]:
+        tp = sum(len(s & t) for s, t in pairs)
+        n_s = sum(len(s) for s, _ in pairs)
+        n_t = sum(len(t) for _, t in pairs)
+        p = tp / n_s if n_s else 0.0
+        r = tp / n_t if n_t else 0.0
+        return p, r, (2 * p * r / (p + r) if p + r else 0.0)
+
+    p, r, f = prf(list(zip(stated, truth, strict=True)))
+    cats = [({c for c, _, _ in s}, {c for c, _, _ in t}) for s, t in zip(stated, truth, strict=True)]
+    _, _, fc = prf(cats)
+    return {
+        "fact_precision": round(p, 4),
+        "fact_recall": round(r, 4),
+        "fact_f1": round(f, 4),
+        "category_f1": round(fc, 4),
+        "facts_stated_per_frame": round(sum(map(len, stated)) / max(len(stated), 1), 3),
+    }
+
+
+def _frames(dataset, n: int, seed: int) -> list[int]:
+    """n frame indices with at least one mapped object (spread over the dataset), sorted."""
+    facts = dataset.hf_dataset["text.facts"]
+    candidates = [i for i, f in enumerate(facts) if json.loads(f)["objects"]]
+    if not candidates:
+        raise ValueError("no frame of this dataset has a mapped object: nothing to score")
+    rng = np.random.default_rng(seed)
+    return sorted(rng.choice(candidates, size=min(n, len(candidates)), replace=False).tolist())
+
+
+def evaluate(
+    policy,
+    dataset,
+    n_frames: int = 200,
+    seed: int = 0,
+    batch_size: int = 16,
+    max_new_tokens: int = 96,
+    progress: bool = True,
+) -> dict:
+    """Score the policy's descriptions in the three conditions (see the module docstring)."""
+    import torch
+    from tqdm import tqdm
+
+    from lerobot_muvla.configuration_muvla import MAP_KEY
+    from lerobot_muvla.model.tokenizer import decode_text, load_tokenizer
+
+    if not policy.config.use_map:
+        raise ValueError("this checkpoint was trained without the map (use_map=False): nothing to read")
+    tokenizer = load_tokenizer(policy.config.tokenizer_name_or_path)
+    indices = _frames(dataset, n_frames, seed)
+    rng = np.random.default_rng(seed + 1)
+    # A derangement: every frame gets another frame's map.
+    perm = np.roll(np.arange(len(indices)), 1 + int(rng.integers(max(len(indices) - 1, 1))))
+    stated = {c: [] for c in CONDITIONS}
+    truth, examples = [], []
+    policy.eval()
+    items = [dataset[i] for i in tqdm(indices, desc="frames", disable=not progress, file=sys.stderr)]
+    maps = torch.stack([policy._frames_tensor(it[MAP_KEY], policy.config.map_image_size) for it in items])
+    for start in tqdm(
+        range(0, len(items), batch_size), desc="generate", disable=not progress, file=sys.stderr
+    ):
+        chunk = items[start : start + batch_size]
+        sl = slice(start, start + len(chunk))
+        ids, mask = policy._instruction({"task": [it["task"] for it in chunk]})
+        inputs = {"map": maps[sl], "shuffled": maps[perm[sl]], "blank": torch.zeros_like(maps[sl])}
+        for cond, map_image in inputs.items():
+            with torch.inference_mode():
+                out = policy.model.generate_text(map_image, ids, mask, max_new_tokens=max_new_tokens)
+            stated[cond] += [stated_facts(decode_text(tokenizer, row)) for row in out]
+            if cond == "map" and len(examples) < 3:
+                examples.append(
+                    {"truth": chunk[0]["text.description"], "generated": decode_text(tokenizer, out[0])}
+                )
+        truth += [truth_facts(it["text.facts"]) for it in chunk]
+    return {
+        "n_frames": len(indices),
+        "conditions": {c: score(stated[c], truth) for c in CONDITIONS},
+        "examples": examples,
+    }
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m lerobot_muvla.eval.map_understanding", description=__doc__.splitlines()[0]
+    )
+    p.add_argument("--checkpoint", required=True, help="a MUVLA checkpoint (pretrained_model folder)")
+    p.add_argument("--dataset", required=True, help="a stage-1 dataset root held out from training")
+    p.add_argument("--frames", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--max-new-tokens", type=int, default=96, help="generation length (the Objects sentence comes first)"
+    )
+    p.add_argument("--out", default=None, help="write the JSON result to this file too")
+    p.add_argument("--json", action="store_true", help="print only the JSON result")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    import lerobot_muvla.lerobot_plugin  # noqa: F401
+    from lerobot_muvla.modeling_muvla import MUVLAPolicy
+
+    for path, what in (
+        (Path(args.checkpoint) / "config.json", "--checkpoint"),
+        (Path(args.dataset) / "meta" / "info.json", "--dataset"),
+    ):
+        if not path.is_file():
+            print(f"map_understanding: {what} {path.parent} has no {path.name}", file=sys.stderr)
+            return 2
+    policy = MUVLAPolicy.from_pretrained(args.checkpoint)
+    dataset = LeRobotDataset(f"local/{Path(args.dataset).name}", root=args.dataset)
+    if "text.facts" not in dataset.features:
+        print(
+            f"map_understanding: {args.dataset} has no text.facts column (not a stage-1 dataset)",
+            file=sys.stderr,
+        )
+        return 2
+    result = evaluate(
+        policy, dataset, args.frames, args.seed, max_new_tokens=args.max_new_tokens, progress=not args.json
+    )
+    result["checkpoint"], result["dataset"] = str(args.checkpoint), str(args.dataset)
+    if args.out:
+        Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+    if not args.json:
+        for cond, s in result["conditions"].items():
+            print(f"{cond:9s} " + "  ".join(f"{k} {v}" for k, v in s.items()))
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,54 @@
+"""The stage-1 map-understanding check: fact scoring by hand, the parser against the ground truth
+(a model that writes the true D_t scores 1.0), and a run on the fixture with its controls."""
+
+from __future__ import annotations
+
+import pytest
+
+from lerobot_muvla.eval.map_understanding import CONDITIONS, evaluate, score, stated_facts, truth_facts
+
+
+def test_score_by_hand():
+    truth = [{("chair", "ahead", "about 1 m"), ("bed", "left", "about 2 m")}, {("sofa", "right", "about 3 m")}]
+    stated = [{("chair", "ahead", "about 1 m"), ("bed", "right", "about 2 m")}, set()]
+    s = score(stated, truth)
+    assert s["fact_precision"] == 0.5 and s["fact_recall"] == pytest.approx(1 / 3, abs=1e-4)
+    assert s["fact_f1"] == pytest.approx(0.4, abs=1e-4)
+    assert s["category_f1"] == pytest.approx(0.8, abs=1e-4)  # chair and bed right, sofa missed
+    assert s["facts_stated_per_frame"] == 1.0
+    with pytest.raises(ValueError, match="stated fact sets"):
+        score(stated, truth[:1])
+
+
+@pytest.fixture(scope="module")
+def stage1(tmp_path_factory):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_muvla.data.fixture import build_fixture
+
+    root = build_fixture(tmp_path_factory.mktemp("mu"), stages=("stage1",))["stage1"]
+    return LeRobotDataset("local/stage1", root=root)
+
+
+def test_the_true_description_states_exactly_the_true_facts(stage1):
+    rows = stage1.hf_dataset.select_columns(["text.description", "text.facts"])
+    n_with_objects = 0
+    for row in rows:
+        truth = truth_facts(row["text.facts"])
+        assert stated_facts(row["text.description"]) == truth
+        n_with_objects += bool(truth)
+    assert n_with_objects > 10
+
+
+def test_evaluate_runs_all_conditions_on_the_fixture(stage1):
+    import torch
+
+    from tests.test_policy import tiny_policy
+
+    torch.manual_seed(0)
+    policy = tiny_policy(stage="map_understanding")
+    result = evaluate(policy, stage1, n_frames=6, batch_size=4, max_new_tokens=8, progress=False)
+    assert result["n_frames"] == 6 and set(result["conditions"]) == set(CONDITIONS)
+    for s in result["conditions"].values():
+        assert all(0.0 <= s[k] <= 1.0 for k in ("fact_precision", "fact_recall", "fact_f1", "category_f1"))
+    assert result["examples"] and "Objects:" in result["examples"][0]["truth"]
