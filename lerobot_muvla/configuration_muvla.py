@@ -110,6 +110,11 @@ class MUVLAConfig(PreTrainedConfig):
         "progress4"  # what the stage-3 dataset's next.reward holds: progress4 / instant / turning
     )
 
+    # ---- training speed: outputs of the frozen encoders (E_obs always, E_map in stages 2-3) per
+    # dataset frame (the batch's "index"), reused when a frame comes back; least recently used out
+    # beyond this many MiB (about 64 KiB per frame by default). 0 switches the caches off.
+    feature_cache_mb: int = 2048
+
     # ---- online map (inference processor). Overwritten from the training dataset's meta/muvla.json
     # "map" when a policy is built for a dataset, so lerobot-eval maps exactly as the data were built.
     map_size: int = 960
@@ -156,6 +161,8 @@ class MUVLAConfig(PreTrainedConfig):
             raise ValueError(
                 f"n_action_steps ({self.n_action_steps}) must lie in [1, chunk_size={self.chunk_size}]"
             )
+        if self.feature_cache_mb < 0:
+            raise ValueError(f"feature_cache_mb must be >= 0, got {self.feature_cache_mb}")
         if self.n_history < 1:
             raise ValueError(f"n_history must be >= 1, got {self.n_history}")
         if not 0.0 <= self.text_loss_fraction <= 1.0:

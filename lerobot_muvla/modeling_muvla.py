@@ -42,8 +42,9 @@ from lerobot_muvla.configuration_muvla import (
     RGB_KEY,
     MUVLAConfig,
 )
+from lerobot_muvla.model.feature_cache import FrozenFeatureCache
 from lerobot_muvla.model.losses import expectile_loss, reward_weights, rtg_from_rewards
-from lerobot_muvla.model.network import EncodedFrames, MUVLANetwork, MUVLANetworkConfig
+from lerobot_muvla.model.network import EncodedFrames, EncodedMap, MUVLANetwork, MUVLANetworkConfig
 
 logger = logging.getLogger(__name__)
 
@@ -68,6 +69,7 @@ class MUVLAPolicy(PreTrainedPolicy):
             self._adopt_dataset_settings(dataset_meta)
         self.model = MUVLANetwork(MUVLANetworkConfig(**config.network_kwargs()))
         self.model.set_stage(config.stage)
+        self._feature_caches: dict[str, FrozenFeatureCache] | None = None  # built at the first batch
         self._losses = {
             "map_understanding": self._map_understanding_loss,
             "behavior_cloning": self._behavior_cloning_loss,
@@ -186,7 +188,7 @@ class MUVLAPolicy(PreTrainedPolicy):
         pad = batch.get(f"{RGB_KEY}_is_pad")
         pad = torch.zeros(rgb.shape[:2], dtype=torch.bool, device=rgb.device) if pad is None else pad.bool()
         ids, mask = self._instruction(batch)
-        return {
+        inputs = {
             "rgb_history": rgb[:, :n],
             "history_pad": pad[:, :n],
             "rgb": rgb[:, n],
@@ -194,6 +196,42 @@ class MUVLAPolicy(PreTrainedPolicy):
             "instruction_ids": ids,
             "instruction_mask": mask,
         }
+        if self.training and self.config.feature_cache_mb > 0 and "index" in batch:
+            self._use_feature_caches(inputs, rgb, pad, batch["index"])
+        return inputs
+
+    def _use_feature_caches(self, inputs: dict, rgb: Tensor, pad: Tensor, index: Tensor) -> None:
+        """Replace images by frozen-encoder outputs, from the caches where a frame was seen before.
+
+        Frame k of sample b is dataset frame index[b] - n + k. Padded slots (before the episode
+        start: LeRobot repeats the first frame there) are neither looked up nor stored; they get
+        zeros, which the Q-Former masks out exactly as it masks the padded images.
+        """
+        if self._feature_caches is None:
+            budget = self.config.feature_cache_mb * 2**20
+            self._feature_caches = {"obs": FrozenFeatureCache(budget // 2), "map": FrozenFeatureCache(budget // 2)}
+        n = self.config.n_history
+        index = index.reshape(-1).long().tolist()
+        b = len(index)
+        slots = [(i, k) for i in range(b) for k in range(n + 1) if not pad[i, k]]
+        cache = self._feature_caches["obs"]
+        feats = cache.lookup(
+            [index[i] - n + k for i, k in slots],
+            lambda pos: self.model.encode_frames(torch.stack([rgb[slots[j]] for j in pos])),
+        )
+        tokens = feats.new_zeros(b, n + 1, *feats.shape[1:])
+        rows, cols = zip(*slots, strict=True)
+        tokens[list(rows), list(cols)] = feats
+        inputs["rgb_history"], inputs["rgb"] = EncodedFrames(tokens[:, :n]), EncodedFrames(tokens[:, n])
+        map_encoder = self.model.map_encoder
+        if inputs["map_image"] is not None and not any(p.requires_grad for p in map_encoder.parameters()):
+            images = inputs["map_image"]
+
+            def encode_maps(pos):
+                with torch.no_grad():
+                    return map_encoder(images[pos])
+
+            inputs["map_image"] = EncodedMap(self._feature_caches["map"].lookup(index, encode_maps))
 
     @staticmethod
     def _action_targets(batch: dict) -> tuple[Tensor, Tensor | None]:
@@ -412,3 +450,11 @@ class MUVLAPolicy(PreTrainedPolicy):
             for i in range(self.config.n_action_steps):
                 self._action_queue.append(chunk[:, i])
         return self._action_queue.popleft().float().unsqueeze(-1)
+
+    # ------------------------------------------------------------------ hub
+    def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
+        """The card lerobot-train pushes: stage, data, measured metrics (lerobot_muvla.hub.model_card).
+        LeRobot's own validates it against huggingface.co whatever HF_ENDPOINT says."""
+        from lerobot_muvla.hub.model_card import training_push_card
+
+        return training_push_card(self, dataset_repo_id, model_type, license, tags, cfg, dataset_meta)

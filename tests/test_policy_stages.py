@@ -7,7 +7,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from lerobot_muvla.configuration_muvla import COT_IDS_KEY, DESCRIPTION_IDS_KEY, MUVLAConfig
+from lerobot_muvla.configuration_muvla import COT_IDS_KEY, DESCRIPTION_IDS_KEY, RGB_KEY, MUVLAConfig
 from lerobot_muvla.model.losses import expectile_loss
 from lerobot_muvla.model.network import PARTS
 from lerobot_muvla.model.tokenizer import load_tokenizer
@@ -184,3 +184,64 @@ def test_stage3_reward_type_must_match_the_dataset(tmp_path):
     with pytest.raises(ValueError, match=r"reward_type='instant'.*holds 'progress4'.*--reward instant"):
         MUVLAPolicy(tiny_config(stage="reward_amplification", reward_type="instant"), dataset_meta=meta)
     MUVLAPolicy(tiny_config(stage="reward_amplification"), dataset_meta=meta)
+
+
+# ----------------------------------------------------------------------------- frozen-feature caches
+@pytest.mark.parametrize("stage", ["behavior_cloning", "reward_amplification", "map_understanding"])
+def test_feature_caches_give_the_same_loss_and_gradients(stage):
+    """Cached E_obs / E_map outputs (keyed by the dataset index) change nothing but the speed."""
+    batch = stage_batch()
+    index = torch.tensor([10, 11, 12, 40])  # sample 0 is an episode start (padded history)
+    # A dataset frame has one image, whichever sample and slot it appears in (frames 10..12 recur).
+    bank = torch.rand(64, 3, 64, 64, generator=torch.Generator().manual_seed(5))
+    frames = index[:, None] - 3 + torch.arange(4)
+    frames[0, :3] = 10  # LeRobot repeats the first frame in the padded slots
+    batch[RGB_KEY] = bank[frames]
+    batch["index"] = index
+    plain = tiny_policy(stage=stage, feature_cache_mb=0)
+    cached = tiny_policy(stage=stage)
+    plain.train(), cached.train()
+    for _ in range(2):  # the second pass reads everything from the caches
+        losses = []
+        for policy in (plain, cached):
+            policy.zero_grad()
+            loss, _ = policy.forward(batch)
+            loss.backward()
+            losses.append(loss)
+        torch.testing.assert_close(losses[0], losses[1])
+        for (name, a), b in zip(plain.named_parameters(), cached.parameters(), strict=True):
+            if a.grad is not None:
+                torch.testing.assert_close(a.grad, b.grad, msg=name)
+    if stage == "map_understanding":  # map-only text: E_obs does not run, E_map trains (never cached)
+        assert cached._feature_caches is None
+        return
+    assert len(cached._feature_caches["map"]) == 4 and cached._feature_caches["map"].hits == 4
+    obs = cached._feature_caches["obs"]
+    # 13 unpadded slots hold 9 distinct frames: 10 | 8 9 10 11 | 9 10 11 12 | 37 38 39 40
+    assert len(obs) == 9 and obs.misses == 9 and obs.hits == 13 - 9 + 13
+
+
+def test_feature_cache_evicts_least_recently_used():
+    from lerobot_muvla.model.feature_cache import FrozenFeatureCache
+
+    cache = FrozenFeatureCache(max_bytes=3 * 16)  # three float32 vectors of 4
+    calls = []
+
+    def encode(pos):
+        calls.append(list(pos))
+        return torch.ones(len(pos), 4)
+
+    cache.lookup([1, 2, 3], encode)
+    cache.lookup([1], encode)  # 1 becomes the most recent
+    cache.lookup([4], encode)  # evicts 2
+    cache.lookup([1, 2], encode)
+    assert calls == [[0, 1, 2], [0], [1]] and cache.bytes <= 48 and len(cache) == 3
+
+
+def test_feature_cache_serves_hits_that_new_entries_evict():
+    from lerobot_muvla.model.feature_cache import FrozenFeatureCache
+
+    cache = FrozenFeatureCache(max_bytes=16)  # room for one vector of 4 float32
+    cache.lookup([1], lambda pos: torch.full((len(pos), 4), 1.0))
+    out = cache.lookup([1, 2], lambda pos: torch.full((len(pos), 4), 2.0))
+    assert out[:, 0].tolist() == [1.0, 2.0] and len(cache) == 1

@@ -9,6 +9,7 @@ from lerobot_muvla.model.network import (
     STAGES,
     TRAINABLE_PARTS,
     EncodedFrames,
+    EncodedMap,
     MUVLANetwork,
     MUVLANetworkConfig,
 )
@@ -18,6 +19,7 @@ from lerobot_muvla.model.tokenizer import build_tokenizer, decode_text, load_tok
 
 __all__ = [
     "EncodedFrames",
+    "EncodedMap",
     "MUVLANetwork",
     "MUVLANetworkConfig",
     "PARTS",

@@ -119,13 +119,8 @@ class MUVLANetworkConfig:
             raise ValueError(f"MUVLANetworkConfig.dropout must lie in [0, 1), got {self.dropout}")
 
 
-class EncodedFrames:
-    """Frames already passed through E_obs: (..., g*g, obs_dim) grid tokens, unpooled.
-
-    E_obs is frozen, so a frame's tokens never change: at inference the policy encodes each frame
-    once when it arrives and hands the history back as tokens instead of re-encoding four frames per
-    decision. Accepted wherever ``rgb`` / ``rgb_history`` images are.
-    """
+class _Encoded:
+    """Outputs of a frozen encoder standing in for its input images (same batch dimension)."""
 
     def __init__(self, tokens: torch.Tensor):
         self.tokens = tokens
@@ -133,6 +128,23 @@ class EncodedFrames:
     @property
     def shape(self) -> torch.Size:
         return self.tokens.shape
+
+    def __getitem__(self, index):
+        return type(self)(self.tokens[index])
+
+
+class EncodedFrames(_Encoded):
+    """Frames already passed through E_obs: (..., g*g, obs_dim) grid tokens, unpooled.
+
+    E_obs is frozen, so a frame's tokens never change: at inference the policy encodes each frame
+    once when it arrives, and in training a cache keyed by dataset frame skips frames seen before.
+    Accepted wherever ``rgb`` / ``rgb_history`` images are.
+    """
+
+
+class EncodedMap(_Encoded):
+    """Map images already passed through E_map: (B, n_patches, map_dim). Only valid while E_map is
+    frozen (stages 2 and 3); accepted wherever ``map_image`` is."""
 
 
 def _check_images(name: str, x: torch.Tensor, shape: tuple) -> torch.Tensor:
@@ -341,6 +353,10 @@ class MUVLANetwork(nn.Module):
             return None
         if map_image is None:
             raise ValueError("map_image is required (use_map is True)")
+        if isinstance(map_image, EncodedMap):
+            if self.map_encoder.training and any(p.requires_grad for p in self.map_encoder.parameters()):
+                raise ValueError("EncodedMap given while E_map trains (stage 1): pass the map images")
+            return map_image.tokens
         s = self.cfg.map_image_size
         return self.map_encoder(_check_images("map_image", map_image, (batch_size, 3, s, s)))
 
