@@ -49,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace existing stage folders")
     p.add_argument("--no-check", action="store_true", help="skip check.py and the dataset cards")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--push-to-hub", action="store_true", help="push OUT/<stage> to <repo-id>_<stage>")
+    p.add_argument("--repo-id", default=None, help="with --push-to-hub: NAMESPACE/NAME (docs/hub.md)")
+    p.add_argument("--private", action="store_true", help="with --push-to-hub: create the repos private")
     return p
 
 
@@ -56,6 +59,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
     try:
+        if args.push_to_hub:  # before building: a missing or bad repo id must not cost a build
+            from lerobot_muvla.hub.upload import check_repo_id
+
+            check_repo_id(args.repo_id, "--push-to-hub")
         cfg = BuildConfig(
             trajectories=args.trajectories,
             out=args.out,
@@ -108,6 +115,20 @@ def main(argv: list[str] | None = None) -> int:
             {s: {k: v for k, v in r.items() if k != "root"} for s, r in report.items()}, sort_keys=True
         )
     )
+    if args.push_to_hub:
+        if failed:
+            print("error: not pushed: check.py found violations (see above)", file=sys.stderr)
+            return 1
+        from lerobot_muvla.hub.dataset import push_built_stages
+        from lerobot_muvla.hub.errors import HubPushError
+
+        roots = {s: r["root"] for s, r in report.items()}
+        try:
+            for line in push_built_stages(roots, args.repo_id, args.private, cfg.command):
+                print(line)
+        except (HubPushError, ValueError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
     return 1 if failed else 0
 
 
