@@ -3,11 +3,12 @@
 1. evaluate the non-learned agents (random, FBE, L3MVN-style, oracle) on pinned val episodes;
 2. collect a small mixed-quality demonstration set on train houses (dataset_scripts/collect.py);
 3. build the three stage datasets (dataset_scripts/build_stages.py);
-4. train MUVLA stage 2 briefly with ``lerobot-train`` (stages 1 and 3 are not built yet);
-5. evaluate the checkpoint with ``muvla-eval --checkpoint`` on the same episodes;
-then print an SR / SPL table with a MUVLA row and write a top-down picture and an episode video.
-The brief training is a smoke run of the real pipeline, not a trained navigator: its MUVLA row is
-what a few hundred steps on a few thousand frames give.
+4. train MUVLA's three stages briefly, in order, with ``muvla-train`` (three ``lerobot-train`` runs,
+   each continuing the previous checkpoint);
+5. evaluate the stage-2 and stage-3 checkpoints with ``muvla-eval --checkpoint`` on the same episodes;
+then print an SR / SPL table with MUVLA rows and write a top-down picture and an episode video.
+The brief training is a smoke run of the real pipeline, not a trained navigator: its MUVLA rows are
+what a few hundred steps on a few thousand frames give (docs/RESULTS.md has the longer runs).
 """
 
 from __future__ import annotations
@@ -22,10 +23,9 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-NOT_YET_BUILT = [
-    "stage 1 (map understanding) and stage 3 (reward amplification) training and the ablations (issue 8)",
-    "the full-scale reproduction tables, `make reproduce` (issue 9)",
-    "hub push / pull (issue 10) and the second house distribution (issue 11)",
+NOT_IN_THE_DEMO = [
+    "the ablations (muvla-train --list) and the longer runs of docs/RESULTS.md (make reproduce)",
+    "hub push / pull (dataset_scripts/push.py, docs/hub.md)",
 ]
 
 
@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="outputs/demo")
     p.add_argument("--episodes", type=int, default=30, help="pinned val episodes per agent")
     p.add_argument("--demos", type=int, default=16, help="demonstration episodes to collect")
-    p.add_argument("--train-steps", type=int, default=200, help="lerobot-train steps for stage 2")
+    p.add_argument("--train-steps", type=int, default=200, help="lerobot-train steps of each stage")
     args = p.parse_args(argv)
     from lerobot_muvla.agents import make_agent
     from lerobot_muvla.eval.metrics import aggregate
@@ -131,41 +131,48 @@ def main(argv: list[str] | None = None) -> int:
         out / "build_stages.log",
     )
 
-    print(f"[4/5] training MUVLA stage 2 with lerobot-train ({args.train_steps} steps)", flush=True)
-    train = out / "train_stage2"
-    shutil.rmtree(train, ignore_errors=True)  # lerobot-train refuses an existing output_dir
+    print(f"[4/5] training MUVLA stages 1, 2, 3 with muvla-train ({args.train_steps} steps each)", flush=True)
+    train = out / "train"
+    shutil.rmtree(train, ignore_errors=True)  # a fresh demo, not a resumed one
+    steps = args.train_steps
     _run(
         [
-            str(Path(py).parent / "lerobot-train"),
-            f"--config_path={REPO / 'policies/stage2_behavior_cloning.json'}",
-            "--dataset.repo_id=local/stage2",
-            f"--dataset.root={stages / 'stage2'}",
-            f"--output_dir={train}",
-            f"--steps={args.train_steps}",
+            str(Path(py).parent / "muvla-train"),
+            f"--data={stages}",
+            f"--output-root={train}",
+            "--",
+            f"--steps={steps}",
             "--batch_size=16",
-            f"--save_freq={args.train_steps}",
+            f"--save_freq={steps}",
             "--log_freq=50",
+            f"--policy.scheduler_warmup_steps={max(steps // 10, 1)}",
         ],
-        out / "train_stage2.log",
+        out / "train.log",
     )
 
     print(
-        "[5/5] evaluating the MUVLA checkpoint with the same metrics; recording an oracle episode", flush=True
+        "[5/5] evaluating the MUVLA checkpoints with the same metrics; recording an oracle episode",
+        flush=True,
     )
-    _run(
-        [
-            str(Path(py).parent / "muvla-eval"),
-            "--checkpoint",
-            str(train),
-            "--episodes",
-            str(len(episodes)),
-            "--json",
-            "--out",
-            str(out / "eval_muvla"),
-        ],
-        out / "eval_muvla.log",
-    )
-    table["muvla (stage 2, smoke run)"] = json.loads((out / "eval_muvla" / "summary.json").read_text())
+    checkpoints = {}
+    for n, name in ((2, "behavior_cloning"), (3, "reward_amplification")):
+        ckpt = train / "full" / f"stage{n}_{name}"
+        checkpoints[n] = str(ckpt)
+        _run(
+            [
+                str(Path(py).parent / "muvla-eval"),
+                "--checkpoint",
+                str(ckpt),
+                "--episodes",
+                str(len(episodes)),
+                "--json",
+                "--out",
+                str(out / f"eval_muvla_stage{n}"),
+            ],
+            out / f"eval_muvla_stage{n}.log",
+        )
+        label = "muvla 1+2 (smoke run)" if n == 2 else "muvla 1+2+3 (smoke run)"
+        table[label] = json.loads((out / f"eval_muvla_stage{n}" / "summary.json").read_text())
     longest = max(episodes, key=lambda e: e.geodesic_distance)  # the most to look at
     media = _record_episode(longest, out)
 
@@ -178,20 +185,20 @@ def main(argv: list[str] | None = None) -> int:
         sr, spl, soft, dtg = s["success"], s["spl"], s["soft_spl"], s["distance_to_goal"]
         print(f"| {name:<26} | {sr:.3f} | {spl:.3f} | {soft:.3f}   | {dtg:.2f}    |")
     print()
-    print("Not built yet (the demo grows with them):")
-    for item in NOT_YET_BUILT:
+    print("Not in the demo:")
+    for item in NOT_IN_THE_DEMO:
         print(f"  - {item}")
     summary = {
         "results": table,
         "media": media,
         "datasets": str(stages),
-        "checkpoint": str(train),
+        "checkpoints": checkpoints,
         "out": str(out),
         "seconds": round(time.perf_counter() - t0, 1),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(
-        f"\nOutputs in {out}/: eval_*/ (per-episode JSONL), trajectories/, stages/stage{{1,2,3}}/, train_stage2/,"
+        f"\nOutputs in {out}/: eval_*/ (per-episode JSONL), trajectories/, stages/stage{{1,2,3}}/, train/full/,"
     )
     print(f"  {Path(media['topdown_png']).name}, {Path(media['video']).name}, *.log, summary.json")
     print(json.dumps(summary))
