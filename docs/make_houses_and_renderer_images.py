@@ -1,4 +1,5 @@
-"""Regenerate the pictures of docs/houses_and_renderer.md (top-down houses and a render strip).
+"""Regenerate the pictures of docs/houses_and_renderer.md (top-down houses and render strips, for
+the "default" style and the held-out "open_plan" style).
 
     .venv/bin/python docs/make_houses_and_renderer_images.py
 
@@ -104,6 +105,21 @@ def main() -> None:
         house = generate_house(seed)
         views.append((house, render_pose(house, target)))
     render_strip(IMAGES / "render_example.png", views)
+    # the zero-shot style: houses of its own split (val_open_plan seeds start at 200 000)
+    for seed, goal in ((200_002, "sofa"), (200_007, "toilet"), (200_023, "bed")):
+        house = generate_house(seed, "open_plan")
+        save_topdown_png(
+            IMAGES / f"house_open_plan_seed{seed}.png",
+            house,
+            goal_category=goal,
+            path=bfs_path(house, goal),
+            pixels_per_m=30,
+        )
+    views = []
+    for seed, target in ((200_002, "sofa"), (200_007, "bed"), (200_023, "chair")):
+        house = generate_house(seed, "open_plan")
+        views.append((house, render_pose(house, target)))
+    render_strip(IMAGES / "render_open_plan.png", views)
     print(f"wrote {sorted(p.name for p in IMAGES.glob('*.png'))} to {IMAGES}")
 
 

@@ -2,6 +2,7 @@
 """Regenerate a pinned ObjectNav episode file, bit-identically.
 
     python envs/make_episodes.py --split val --houses 50 --per-house 10 --seed 0 --out envs/objectnav_val.json.gz
+    python envs/make_episodes.py --split val_open_plan --check
 
 The defaults are the ones that produced the pinned files; --check compares instead of writing.
 """
@@ -12,14 +13,17 @@ import sys
 import tempfile
 from pathlib import Path
 
-from lerobot_muvla.sim.episodes import generate_split_episodes, save_episodes
+from lerobot_muvla.sim.episodes import SPLIT_SEED_RANGES, generate_split_episodes, save_episodes
 
-PINNED = {"val": {"houses": 50, "per_house": 10, "seed": 0}}
+PINNED = {
+    "val": {"houses": 50, "per_house": 10, "seed": 0},
+    "val_open_plan": {"houses": 50, "per_house": 10, "seed": 0},
+}
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--split", default="val")
+    p.add_argument("--split", default="val", help=f"one of {sorted(SPLIT_SEED_RANGES)} (default: val)")
     p.add_argument("--houses", type=int, default=None)
     p.add_argument("--per-house", type=int, default=None)
     p.add_argument("--seed", type=int, default=None)
@@ -28,6 +32,8 @@ def main(argv=None) -> int:
         "--check", action="store_true", help="regenerate to a temp file and compare bytes with --out"
     )
     args = p.parse_args(argv)
+    if args.split not in SPLIT_SEED_RANGES:
+        p.error(f"unknown split {args.split!r}; valid splits: {', '.join(sorted(SPLIT_SEED_RANGES))}")
     pinned = PINNED.get(args.split, {"houses": 50, "per_house": 10, "seed": 0})
     houses = args.houses if args.houses is not None else pinned["houses"]
     per_house = args.per_house if args.per_house is not None else pinned["per_house"]

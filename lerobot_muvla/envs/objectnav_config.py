@@ -10,6 +10,7 @@ from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
 
 from lerobot_muvla.constants import MAX_EPISODE_STEPS
 from lerobot_muvla.envs import GYM_ID, GYM_TASK
+from lerobot_muvla.sim.episodes import check_eval_split
 
 
 @EnvConfig.register_subclass("objectnav")
@@ -17,7 +18,8 @@ from lerobot_muvla.envs import GYM_ID, GYM_TASK
 class ObjectNavEnvConfig(EnvConfig):
     """Embedded ObjectNav simulator (Habitat conventions).
 
-    split: which pinned episode file under envs/ to play (objectnav_<split>.json.gz).
+    split: which pinned episode file under envs/ to play (objectnav_<split>.json.gz): "val" (the
+        training distribution's held-out houses) or "val_open_plan" (zero-shot: another house style).
     episode_file: an explicit episode file instead of the split's pinned one.
     width, height: sensor resolution (RGB, depth and semantic), 64..640 each, at most 640x480.
     episode_length: step limit (Habitat: 500).
@@ -45,6 +47,8 @@ class ObjectNavEnvConfig(EnvConfig):
     )
 
     def __post_init__(self):
+        if self.episode_file is None:  # fail at config time, naming the valid splits
+            check_eval_split(self.split)
         if not self.features:
             self.features = {
                 ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(1,)),

@@ -10,7 +10,7 @@ import json
 import sys
 
 from lerobot_muvla.eval.metrics import aggregate
-from lerobot_muvla.sim.episodes import load_episodes, pinned_episode_file
+from lerobot_muvla.sim.episodes import EVAL_SPLITS, load_episodes, pinned_episode_file
 
 AGENT_CHOICES = ("oracle", "random", "fbe", "l3mvn", "l3mvn_zs")
 
@@ -25,7 +25,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="a LeRobot policy checkpoint (lerobot-train output or pretrained_model)",
     )
     p.add_argument("--device", default="cpu", help="device of the --checkpoint policy")
-    p.add_argument("--split", default="val", help="split whose pinned episode file to play (default: val)")
+    p.add_argument(
+        "--split",
+        default="val",
+        help=f"split whose pinned episode file to play: {', '.join(EVAL_SPLITS)} (default: val)",
+    )
     p.add_argument("--episode-file", default=None, help="an explicit episode file instead of the split's")
     p.add_argument("--episodes", type=int, default=None, help="first N episodes of the file (default: all)")
     p.add_argument("--seed", type=int, default=0, help="agent seed (agents are deterministic given it)")

@@ -22,11 +22,16 @@ import numpy as np
 from lerobot_muvla.constants import CATEGORY_INDEX, GOAL_CATEGORIES, SUCCESS_DISTANCE
 
 # House seeds per split and style: ranges never overlap, so no val house is ever trained on.
+# val_open_plan is the zero-shot split (the paper's Gibson column): another house style, its own
+# seeds, and no training data ever comes from it.
 SPLIT_SEED_RANGES: dict[str, tuple[int, int]] = {
     "train": (0, 100_000),
     "val": (100_000, 110_000),
+    "val_open_plan": (200_000, 210_000),
 }
-SPLIT_STYLES: dict[str, str] = {"train": "default", "val": "default"}
+SPLIT_STYLES: dict[str, str] = {"train": "default", "val": "default", "val_open_plan": "open_plan"}
+TRAIN_SPLIT = "train"  # the only split demonstrations, priors and encoders may be fitted on
+EVAL_SPLITS: tuple[str, ...] = ("val", "val_open_plan")  # the splits with a pinned episode file
 MIN_START_DISTANCE = 1.0
 MAX_START_DISTANCE = 30.0
 EPISODE_FILE_VERSION = 1
@@ -171,9 +176,17 @@ def load_episodes(path: str | os.PathLike) -> list[Episode]:
     return episodes
 
 
+def check_eval_split(split: str) -> str:
+    """The split if it is one with a pinned episode file, else a ValueError listing those splits."""
+    if split not in EVAL_SPLITS:
+        why = " (its houses are for training only)" if split == TRAIN_SPLIT else ""
+        raise ValueError(f"unknown evaluation split {split!r}{why}; valid splits: {', '.join(EVAL_SPLITS)}")
+    return split
+
+
 def pinned_episode_file(split: str) -> Path:
-    """The pinned episode file of a split (e.g. envs/objectnav_val.json.gz)."""
-    name = f"objectnav_{split}.json.gz"
+    """The pinned episode file of an evaluation split (e.g. envs/objectnav_val.json.gz)."""
+    name = f"objectnav_{check_eval_split(split)}.json.gz"
     for d in ENVS_DIRS:
         if (d / name).is_file():
             return d / name

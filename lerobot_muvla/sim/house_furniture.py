@@ -18,7 +18,15 @@ import numpy as np
 
 from lerobot_muvla.constants import AGENT_HEIGHT, AGENT_RADIUS, CELL_SIZE
 from lerobot_muvla.sim.house_checks import label_components
-from lerobot_muvla.sim.house_objects import ITEM_BUILDERS, BuildContext, Instance, Item, rotate_instance
+from lerobot_muvla.sim.house_objects import (
+    ITEM_BUILDERS,
+    BuildContext,
+    Instance,
+    Item,
+    build_palettes,
+    rotate_instance,
+    scale_item,
+)
 from lerobot_muvla.sim.scene import STRUCTURE
 
 # Placement checks are a little stricter than the tests and the navigation grid, so that rounding
@@ -78,6 +86,59 @@ DEFAULT_FURNITURE: dict[str, tuple[FurnitureRule, ...]] = {
     "laundry": _rules(("washer", 0.95), ("dryer", 0.6), ("sink", 0.5), ("towel", 0.4), ("shelf", 0.3)),
     "closet": _rules(("shelf", 0.7), ("chest_of_drawers", 0.3)),
 }  # fmt: skip
+
+# The open-plan style: denser and more often free-standing (L-sofas, kitchen islands with bar
+# stools, poufs, lamps, boxes). The extra pieces are obstacles, not goals: plants and chairs are
+# about as common per room as in "default", so goals are not easier to stumble on.
+OPEN_PLAN_FURNITURE: dict[str, tuple[FurnitureRule, ...]] = {
+    "bedroom": _rules(
+        ("bed_group", 0.97), ("chest_of_drawers", 0.85), ("wardrobe", 0.7), ("desk_group", 0.2),
+        ("chair", 0.3), ("tv", 0.3), ("plant", 0.3), ("floor_lamp", 0.4), ("boxes", 0.4), ("pouf", 0.2),
+    ),
+    "bathroom": _rules(
+        ("toilet", 0.97), ("sink", 0.95), ("shower", 0.7), ("bathtub", 0.35), ("towel", 0.9, (1, 3)),
+        ("plant", 0.15), ("shelf", 0.3),
+    ),
+    "kitchen": _rules(
+        ("kitchen_counter", 0.98), ("kitchen_island", 0.75), ("fridge", 0.95), ("plant", 0.25),
+        ("towel", 0.3), ("table", 0.2), ("boxes", 0.3),
+    ),
+    "living_room": _rules(
+        ("sectional", 0.7), ("sofa_group", 0.7), ("tv", 0.9), ("armchair", 0.55, (1, 2)), ("fireplace", 0.2),
+        ("plant", 0.75, (1, 2)), ("bookshelf", 0.7), ("floor_lamp", 0.8, (1, 2)), ("pouf", 0.6, (1, 2)),
+        ("table", 0.6, (1, 2)), ("chest_of_drawers", 0.4), ("stairs", 0.2),
+    ),
+    "dining_room": _rules(
+        ("dining_group", 0.97), ("chest_of_drawers", 0.6), ("plant", 0.5), ("bookshelf", 0.4),
+        ("floor_lamp", 0.4), ("tv", 0.05),
+    ),
+    "office": _rules(
+        ("desk_group", 0.95), ("bookshelf", 0.8, (1, 2)), ("plant", 0.45), ("sofa", 0.2), ("chair", 0.3),
+        ("chest_of_drawers", 0.4), ("boxes", 0.5), ("floor_lamp", 0.4),
+    ),
+    "corridor": _rules(
+        ("plant", 0.35), ("chest_of_drawers", 0.4), ("bookshelf", 0.3), ("boxes", 0.3), ("stairs", 0.1),
+    ),
+    "laundry": _rules(
+        ("washer", 0.97), ("dryer", 0.8), ("sink", 0.6), ("towel", 0.5), ("shelf", 0.5), ("boxes", 0.5),
+    ),
+    "closet": _rules(("shelf", 0.8, (1, 2)), ("chest_of_drawers", 0.4), ("boxes", 0.6)),
+}  # fmt: skip
+# Clutter drawn on top of the rules, about clutter_per_m2 pieces per m² of a room's floor: all
+# obstacles (tables, chests and shelves are categories, but none is a goal).
+OPEN_PLAN_CLUTTER: dict[str, tuple[str, ...]] = {
+    "living_room": ("floor_lamp", "pouf", "table", "boxes", "chest_of_drawers"),
+    "kitchen": ("boxes", "table"),
+    "dining_room": ("floor_lamp", "boxes", "chest_of_drawers"),
+    "bedroom": ("boxes", "floor_lamp", "pouf", "table"),
+    "office": ("boxes", "floor_lamp", "table", "shelf"),
+    "bathroom": ("towel", "shelf"),
+    "corridor": ("boxes", "chest_of_drawers"),
+    "laundry": ("boxes",),
+    "closet": ("boxes",),
+}
+OPEN_PLAN_FIXED_ITEMS = FIXED_ITEMS | {"kitchen_island"}
+OPEN_PLAN_SMALL_ITEMS = SMALL_ITEMS | {"floor_lamp", "pouf", "boxes"}
 
 
 # -------------------------------------------------------------------------------------- placement
@@ -156,17 +217,25 @@ def furnish(rooms, doors, walls, width, depth, wall_height, style, rng) -> Furni
                 if rule.item not in style.fixed_items and rng.random() < style.misplaced_prob:
                     target = _random_other_room(rooms, i, rule.item in style.small_items, rng)
                 plan[target].append((rule.item, i))
+    if style.clutter_per_m2 > 0.0:  # extra pieces in proportion to floor area, kept in their room
+        for i, room in enumerate(rooms):
+            options = style.clutter.get(room.kind, ())
+            for _ in range(int(rng.poisson(style.clutter_per_m2 * room.area)) if options else 0):
+                plan[i].append((options[int(rng.integers(len(options)))], i))
     out = FurnitureBoxes(
         np.zeros((0, 6)), np.zeros(0, np.int16), np.zeros(0, np.int32), np.zeros((0, 3), np.int16)
     )
     boxes, cats, insts, colors = [], [], [], []
     next_instance = 1
+    palettes = build_palettes(style.materials)
     for i, room in enumerate(rooms):
         st = states[i]
         iw, idp = st.inner[2] - st.inner[0], st.inner[3] - st.inner[1]
-        ctx = BuildContext(room.kind, iw, idp, wall_height)
+        ctx = BuildContext(room.kind, iw, idp, wall_height, palettes)
         for name, planned in sorted(plan[i], key=lambda p: _PRIORITY[p[0]]):
             item = ITEM_BUILDERS[name](rng, ctx)
+            if style.item_scale.get(name, 1.0) != 1.0:
+                item = scale_item(item, style.item_scale[name])
             placed = _place(item, st, nav, rng)
             if placed is None:
                 continue

@@ -2,13 +2,20 @@
 
 A house is drawn from a style (a table of layout and furniture parameters) and a seed:
 1. footprint: area and aspect ratio; the house fills [0, width] x [0, depth];
-2. rooms: either a guillotine split of the footprint or a corridor spine with rooms on both sides
-   (the two shapes real floor plans mostly take), room kinds matched to room sizes;
+2. rooms: a guillotine split of the footprint, a corridor spine with rooms on both sides (the
+   two shapes real floor plans mostly take) or, for open-plan styles, a public block across one end
+   beside a private wing; room kinds matched to room sizes;
 3. doorways: a random spanning tree over the room adjacency graph, hubs (corridor, living room)
    preferred and bathrooms/closets kept as leaves, plus a few extra doors between public rooms;
+   an open-plan style opens most walls between public rooms into wide floor-to-ceiling openings;
 4. walls: every room gets its own half-thickness walls (full thickness on the outside) so that wall
    colours vary per room, with openings and lintels at the doorways;
 5. furniture by room kind (house_furniture.py), checked on the navigation grid as it is placed.
+
+Two styles are registered: "default" (the training distribution) and "open_plan" (a held-out
+distribution for zero-shot evaluation, the analogue of the paper's Gibson column). Every parameter
+that the second style changes defaults to the first style's value, and no branch it adds draws
+from the random generator when its parameter is off, so "default" houses stay bit-identical.
 
 Room rectangles tile the footprint and meet at the wall centre lines, so a doorway's floor belongs
 to one of its two rooms and interior_mask() has no gap there.
@@ -24,10 +31,15 @@ import numpy as np
 from lerobot_muvla.sim.house_furniture import (
     DEFAULT_FURNITURE,
     FIXED_ITEMS,
+    OPEN_PLAN_CLUTTER,
+    OPEN_PLAN_FIXED_ITEMS,
+    OPEN_PLAN_FURNITURE,
+    OPEN_PLAN_SMALL_ITEMS,
     SMALL_ITEMS,
     FurnitureRule,
     furnish,
 )
+from lerobot_muvla.sim.house_objects import MATERIALS, OPEN_PLAN_MATERIALS
 from lerobot_muvla.sim.scene import STRUCTURE, House, Room
 
 GRID = 0.05  # room and door coordinates are snapped to the 5 cm navigation grid
@@ -82,10 +94,9 @@ _EXTRA_KINDS = (
     "office",
 )
 
-_WALL_PALETTE = np.array(
-    [(232, 228, 218), (214, 214, 208), (200, 210, 222), (226, 210, 188), (208, 220, 198), (240, 236, 230),
-     (190, 186, 180), (222, 200, 200), (180, 196, 206), (236, 224, 196)],
-    np.int16,
+_WALL_PALETTE = (
+    (232, 228, 218), (214, 214, 208), (200, 210, 222), (226, 210, 188), (208, 220, 198), (240, 236, 230),
+    (190, 186, 180), (222, 200, 200), (180, 196, 206), (236, 224, 196),
 )  # fmt: skip
 _FLOOR_PALETTES = {
     "wood": [(150, 110, 75), (176, 136, 96), (120, 85, 58), (196, 164, 120), (100, 72, 52)],
@@ -105,9 +116,12 @@ _FLOOR_BY_KIND = {
 }
 
 
+Palette = tuple[tuple[int, int, int], ...]
+
+
 @dataclass(frozen=True)
 class HouseStyle:
-    """Layout and furniture parameters of one house distribution."""
+    """Layout, furniture and colour parameters of one house distribution (defaults: "default")."""
 
     name: str
     area_range: tuple[float, float] = (60.0, 240.0)  # m², drawn log-uniformly
@@ -126,13 +140,100 @@ class HouseStyle:
     min_rooms: int = 4
     max_rooms: int = 12
     extra_door_prob: float = 0.3
+    # both rooms of a wall must be of these kinds for it to get an extra (loop-closing) door
+    extra_door_kinds: frozenset[str] = frozenset({"corridor", "living_room", "dining_room", "kitchen"})
     misplaced_prob: float = 0.13  # chance that a movable piece goes to a random other room
     fixed_items: frozenset[str] = FIXED_ITEMS  # never moved
     small_items: frozenset[str] = SMALL_ITEMS  # may be moved even into bathrooms and closets
     furniture: Mapping[str, tuple[FurnitureRule, ...]] = field(default_factory=lambda: DEFAULT_FURNITURE)
+    clutter_per_m2: float = 0.0  # extra pieces per m² of floor (Poisson), drawn from clutter[room kind]
+    clutter: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    # room programme: the essentials every house has, then extras in a lightly shuffled order
+    required_kinds: tuple[str, ...] = _REQUIRED_KINDS
+    extra_kinds: tuple[str, ...] = _EXTRA_KINDS
+    kind_size_rank: Mapping[str, float] = field(default_factory=lambda: _KIND_SIZE_RANK)
+    hub_weight: Mapping[str, float] = field(default_factory=lambda: _KIND_HUB_WEIGHT)
+    # open plan: a public block across one end (public_share_range of the long side, 2-3 rooms of
+    # about public_room_area m² each) beside a private wing; walls between two public rooms opened
+    # floor to ceiling, open_wall_margin short of each end of the shared wall
+    open_layout_prob: float = 0.0
+    public_share_range: tuple[float, float] = (0.3, 0.45)  # of the long side
+    public_room_area: float = 16.0
+    open_wall_prob: float = 0.0
+    open_wall_margin: float = 0.3
+    open_wall_min_width: float = 1.5  # a shorter shared wall keeps an ordinary doorway
+    # looks: wall and floor colours per room, ceiling, furniture materials, furniture sizes
+    wall_palette: Palette = _WALL_PALETTE
+    floor_palettes: Mapping[str, Palette] = field(default_factory=lambda: _FLOOR_PALETTES)
+    floor_by_kind: Mapping[str, tuple[str, ...]] = field(default_factory=lambda: _FLOOR_BY_KIND)
+    ceiling_color: tuple[int, int, int] = (236, 234, 228)
+    materials: Mapping[str, Palette] = field(default_factory=lambda: MATERIALS)
+    item_scale: Mapping[str, float] = field(default_factory=dict)  # footprint scale per item, 1 if absent
 
 
-STYLES: dict[str, HouseStyle] = {"default": HouseStyle(name="default")}
+# The held-out style: larger open-plan homes. Navigation-wise its houses are bigger, with a merged
+# living/kitchen/dining space and long sight lines, bedrooms that double as hubs for en-suite
+# bathrooms and offices instead of corridors, and denser, larger, more often free-standing
+# furniture; it looks different too (concrete and pale-oak floors, white and charcoal walls,
+# Scandinavian woods and fabrics). Measured differences: docs/houses_and_renderer.md.
+OPEN_PLAN = HouseStyle(
+    name="open_plan",
+    area_range=(110.0, 280.0),
+    aspect_range=(1.2, 2.0),
+    wall_height_range=(2.6, 3.2),
+    door_width_range=(0.85, 1.0),
+    spine_layout_prob=0.3,
+    corridor_width_range=(1.1, 1.3),
+    min_room_side=2.4,
+    room_area_range=(15.0, 22.0),
+    min_rooms=5,
+    max_rooms=12,
+    extra_door_prob=0.8,
+    extra_door_kinds=frozenset({"living_room", "dining_room", "kitchen"}),
+    misplaced_prob=0.1,
+    fixed_items=OPEN_PLAN_FIXED_ITEMS,
+    small_items=OPEN_PLAN_SMALL_ITEMS,
+    furniture=OPEN_PLAN_FURNITURE,
+    clutter_per_m2=0.2,
+    clutter=OPEN_PLAN_CLUTTER,
+    required_kinds=("living_room", "kitchen", "dining_room", "bedroom", "bathroom"),
+    extra_kinds=("bedroom", "bathroom", "office", "bedroom", "bathroom", "laundry", "bedroom", "office"),
+    kind_size_rank={**_KIND_SIZE_RANK, "living_room": 6.0, "kitchen": 3.6, "dining_room": 3.6},
+    hub_weight={**_KIND_HUB_WEIGHT, "living_room": 4.0, "corridor": 3.0, "bedroom": 2.2, "office": 0.4},
+    open_layout_prob=0.7,
+    public_share_range=(0.4, 0.55),
+    public_room_area=22.0,
+    open_wall_prob=0.9,
+    wall_palette=(
+        (244, 244, 240), (236, 236, 232), (228, 230, 232), (84, 88, 92), (64, 70, 74), (150, 160, 150),
+        (196, 170, 150), (220, 214, 204),
+    ),
+    floor_palettes={
+        "concrete": ((168, 168, 164), (146, 148, 148), (188, 186, 180), (124, 126, 128)),
+        "oak": ((214, 190, 150), (226, 204, 168), (198, 172, 132), (232, 218, 192)),
+        "terrazzo": ((222, 218, 210), (200, 196, 190), (236, 230, 222)),
+    },
+    floor_by_kind={
+        "bathroom": ("terrazzo",),
+        "kitchen": ("concrete", "terrazzo"),
+        "laundry": ("concrete",),
+        "bedroom": ("oak",),
+        "office": ("oak", "concrete"),
+        "living_room": ("concrete", "oak"),
+        "dining_room": ("concrete", "oak"),
+        "corridor": ("concrete", "oak"),
+        "closet": ("oak",),
+    },
+    ceiling_color=(246, 246, 244),
+    materials=OPEN_PLAN_MATERIALS,
+    item_scale={
+        "bed_group": 1.08, "sofa_group": 1.15, "sofa": 1.15, "dining_group": 1.12, "armchair": 1.1,
+        "plant": 1.35, "tv": 1.25, "chest_of_drawers": 1.15, "desk_group": 1.1, "bookshelf": 1.2,
+        "wardrobe": 1.15,
+    },
+)  # fmt: skip
+
+STYLES: dict[str, HouseStyle] = {"default": HouseStyle(name="default"), "open_plan": OPEN_PLAN}
 
 
 @dataclass(frozen=True)
@@ -149,6 +250,7 @@ class Doorway:
     coord: float
     lo: float
     hi: float
+    open: bool = False  # an open-plan opening: floor to ceiling, no lintel
 
     @property
     def width(self) -> float:
@@ -200,12 +302,13 @@ def generate_house(seed: int, style: str = "default") -> GeneratedHouse:
         )
     width = max(r.x1 for r in rooms)
     depth = max(r.y1 for r in rooms)
-    wall_colors = _jitter(_WALL_PALETTE[rng.integers(len(_WALL_PALETTE), size=len(rooms))], 8, rng)
-    floor_colors = np.stack([_floor_color(r.kind, rng) for r in rooms])
+    wall_palette = np.array(params.wall_palette, np.int16)
+    wall_colors = _jitter(wall_palette[rng.integers(len(wall_palette), size=len(rooms))], 8, rng)
+    floor_colors = np.stack([_floor_color(r.kind, params, rng) for r in rooms])
     walls = _build_walls(rooms, doors, width, depth, wall_height, wall_colors, params, rng)
     furniture = furnish(rooms, doors, walls, width, depth, wall_height, params, rng)
     boxes = np.concatenate([walls.boxes, furniture.boxes]).astype(np.float32)
-    ceiling = _jitter(np.array([[236, 234, 228]], np.int16), 6, rng)[0]
+    ceiling = _jitter(np.array([params.ceiling_color], np.int16), 6, rng)[0]
     return GeneratedHouse(
         seed=int(seed),
         style=style,
@@ -246,14 +349,14 @@ def _draw_rooms(params: HouseStyle, rng: np.random.Generator) -> list[Room]:
         np.clip(round(area / rng.uniform(*params.room_area_range)), params.min_rooms, params.max_rooms)
     )
     rooms = None
-    if rng.random() < params.spine_layout_prob:
+    if params.open_layout_prob > 0.0 and rng.random() < params.open_layout_prob:
+        rooms = _open_layout(long_side, short_side, n_rooms, params, rng)
+    if rooms is None and rng.random() < params.spine_layout_prob:
         rooms = _spine_layout(long_side, short_side, n_rooms, params, rng)
     if rooms is None:
         rects = _guillotine(0.0, 0.0, long_side, short_side, n_rooms, params.min_room_side, rng)
-        rooms = [
-            Room(k, *r)
-            for k, r in zip(_match_kinds(rects, _room_program(len(rects), rng), rng), rects, strict=True)
-        ]
+        program = _room_program(len(rects), params, rng)
+        rooms = [Room(k, *r) for k, r in zip(_match_kinds(rects, program, params, rng), rects, strict=True)]
     if rng.random() < 0.5:  # long axis along y for half the houses
         rooms = [Room(r.kind, r.y0, r.x0, r.y1, r.x1) for r in rooms]
     return rooms
@@ -291,7 +394,7 @@ def _spine_layout(long_side, short_side, n_rooms, params: HouseStyle, rng) -> li
     public_len = float(np.clip(_snap(rng.uniform(0.3, 0.45) * long_side), 3.5, long_side - 2 * m))
     y_corr = _snap(rng.uniform(m, short_side - corridor - m))
     n_public = int(np.clip(round(public_len * short_side / 16.0), 1, 3))
-    n_strip = max(n_rooms - 1 - n_public, len(_REQUIRED_KINDS) - n_public, 2)  # room for the essentials
+    n_strip = max(n_rooms - 1 - n_public, len(params.required_kinds) - n_public, 2)  # room for the essentials
     strip_len = long_side - public_len
     strips = [(public_len, 0.0, long_side, y_corr), (public_len, y_corr + corridor, long_side, short_side)]
     per_strip = [n_strip // 2, n_strip - n_strip // 2]
@@ -307,36 +410,62 @@ def _spine_layout(long_side, short_side, n_rooms, params: HouseStyle, rng) -> li
             edges = [sx0] + [_snap(sx0 + strip_len * j / k) for j in range(1, k)] + [sx1]
         private += [(edges[j], sy0, edges[j + 1], sy1) for j in range(k)]
     public = _guillotine(0.0, 0.0, public_len, short_side, n_public, m, rng)
-    public_kinds = _match_kinds(public, list(_PUBLIC_KINDS[: len(public)]), rng)
-    remaining = _room_program(len(public) + len(private), rng)
+    rooms = [Room("corridor", public_len, y_corr, long_side, y_corr + corridor)]
+    return rooms + _public_and_private_rooms(public, private, params, rng)
+
+
+def _open_layout(long_side, short_side, n_rooms, params: HouseStyle, rng) -> list[Room] | None:
+    """An open-plan public block across one end (living, kitchen, dining) beside a private wing.
+
+    The public rooms share walls with each other, so the style's open walls merge them into one
+    space; the wing's rooms open onto the block or onto each other (a bedroom before its bathroom).
+    """
+    m = params.min_room_side
+    if long_side < 4.0 + 2 * m or short_side < 2 * m:
+        return None
+    public_len = float(
+        np.clip(_snap(rng.uniform(*params.public_share_range) * long_side), 4.0, long_side - 2 * m)
+    )
+    n_public = int(np.clip(round(public_len * short_side / params.public_room_area), 2, 3))
+    public = _guillotine(0.0, 0.0, public_len, short_side, n_public, m, rng)
+    n_private = max(n_rooms - len(public), len(params.required_kinds) - len(public), 2)
+    private = _guillotine(public_len, 0.0, long_side, short_side, n_private, m, rng)
+    if len(public) + len(private) < len(params.required_kinds):
+        return None
+    return _public_and_private_rooms(public, private, params, rng)
+
+
+def _public_and_private_rooms(public, private, params: HouseStyle, rng) -> list[Room]:
+    """Public rectangles get living room, kitchen, dining room; private ones the rest of the programme."""
+    public_kinds = _match_kinds(public, list(_PUBLIC_KINDS[: len(public)]), params, rng)
+    remaining = _room_program(len(public) + len(private), params, rng)
     for kind in public_kinds:
         if kind in remaining:
             remaining.remove(kind)
         else:
             remaining.pop()
-    private_kinds = _match_kinds(private, remaining[: len(private)], rng)
-    rooms = [Room("corridor", public_len, y_corr, long_side, y_corr + corridor)]
-    rooms += [Room(k, *r) for k, r in zip(public_kinds, public, strict=True)]
+    private_kinds = _match_kinds(private, remaining[: len(private)], params, rng)
+    rooms = [Room(k, *r) for k, r in zip(public_kinds, public, strict=True)]
     rooms += [Room(k, *r) for k, r in zip(private_kinds, private, strict=True)]
     return rooms
 
 
-def _room_program(n: int, rng) -> list[str]:
+def _room_program(n: int, params: HouseStyle, rng) -> list[str]:
     """Which kinds a house of n rooms has: the essentials first, then extras in a lightly shuffled order."""
-    extras = list(_EXTRA_KINDS)
+    extras = list(params.extra_kinds)
     for i in range(len(extras) - 1):
         if rng.random() < 0.3:
             extras[i], extras[i + 1] = extras[i + 1], extras[i]
-    kinds = list(_REQUIRED_KINDS) + extras
+    kinds = list(params.required_kinds) + extras
     while len(kinds) < n:
         kinds.append("bedroom")
     return kinds[:n]
 
 
-def _match_kinds(rects, kinds: list[str], rng) -> list[str]:
+def _match_kinds(rects, kinds: list[str], params: HouseStyle, rng) -> list[str]:
     """Give the biggest rectangles the kinds that want the most floor (with some noise)."""
     order_rects = np.argsort([-(r[2] - r[0]) * (r[3] - r[1]) for r in rects], kind="stable")
-    ranks = [_KIND_SIZE_RANK[k] * rng.uniform(0.8, 1.25) for k in kinds]
+    ranks = [params.kind_size_rank[k] * rng.uniform(0.8, 1.25) for k in kinds]
     order_kinds = np.argsort(-np.array(ranks), kind="stable")
     out = [""] * len(rects)
     for ri, ki in zip(order_rects, order_kinds, strict=True):
@@ -379,17 +508,25 @@ def _connect_rooms(rooms: list[Room], params: HouseStyle, rng) -> list[Doorway] 
         scores = []
         for w in frontier:
             inside = w[0] if w[0] in visited else w[1]
-            scores.append(_KIND_HUB_WEIGHT[rooms[inside].kind] * rng.uniform(0.5, 1.5))
+            scores.append(params.hub_weight[rooms[inside].kind] * rng.uniform(0.5, 1.5))
         pick = frontier[int(np.argmax(scores))]
         chosen.append(pick)
         visited |= {pick[0], pick[1]}
     for w in walls:
         if w in chosen:
             continue
-        both_public = min(_KIND_HUB_WEIGHT[rooms[w[0]].kind], _KIND_HUB_WEIGHT[rooms[w[1]].kind]) >= 1.0
+        both_public = {rooms[w[0]].kind, rooms[w[1]].kind} <= params.extra_door_kinds
         if both_public and rng.random() < params.extra_door_prob:
             chosen.append(w)
-    return [_place_door(w, params, rng) for w in chosen]
+    doors = []
+    for w in chosen:
+        public_pair = rooms[w[0]].kind in _PUBLIC_KINDS and rooms[w[1]].kind in _PUBLIC_KINDS
+        wide = w[5] - w[4] - 2 * params.open_wall_margin >= params.open_wall_min_width - 1e-6
+        if params.open_wall_prob > 0.0 and public_pair and wide and rng.random() < params.open_wall_prob:
+            doors.append(_open_wall(w, params))
+        else:
+            doors.append(_place_door(w, params, rng))
+    return doors
 
 
 def _place_door(wall, params: HouseStyle, rng) -> Doorway:
@@ -403,6 +540,13 @@ def _place_door(wall, params: HouseStyle, rng) -> Doorway:
     slack = np.floor((room_for_door - width) / GRID + 1e-6) * GRID
     start = round(lo + params.door_corner_margin + np.floor(rng.uniform(0.0, slack + 1e-9) / GRID) * GRID, 4)
     return Doorway(i, j, axis, float(coord), float(start), float(round(start + width, 4)))
+
+
+def _open_wall(wall, params: HouseStyle) -> Doorway:
+    """The shared wall removed floor to ceiling but for open_wall_margin at each end."""
+    i, j, axis, coord, lo, hi = wall
+    start, end = _snap(lo + params.open_wall_margin), _snap(hi - params.open_wall_margin)
+    return Doorway(i, j, axis, float(coord), float(start), float(end), open=True)
 
 
 # ------------------------------------------------------------------------------------------ walls
@@ -432,14 +576,15 @@ def _build_walls(rooms, doors, width, depth, wall_height, wall_colors, params: H
             thick = params.wall_thickness if outside else half
             a, b = (coord, coord + thick) if inward > 0 else (coord - thick, coord)
             openings = sorted(
-                (d.lo, d.hi)
+                (d.lo, d.hi, d.open)
                 for d in doors
                 if ri in (d.room_a, d.room_b) and d.axis == axis and abs(d.coord - coord) < 1e-6
             )
             pieces, cursor = [], lo
-            for o_lo, o_hi in openings:
+            for o_lo, o_hi, is_open in openings:
                 pieces.append((cursor, o_lo, 0.0, wall_height))
-                pieces.append((o_lo, o_hi, door_height, wall_height))  # lintel
+                if not is_open:
+                    pieces.append((o_lo, o_hi, door_height, wall_height))  # lintel
                 cursor = o_hi
             pieces.append((cursor, hi, 0.0, wall_height))
             for s0, s1, z0, z1 in pieces:
@@ -458,8 +603,8 @@ def _jitter(colors: np.ndarray, amount: int, rng) -> np.ndarray:
     return np.clip(colors.astype(np.int16) + rng.integers(-amount, amount + 1, size=colors.shape), 0, 255)
 
 
-def _floor_color(kind: str, rng) -> np.ndarray:
-    options = _FLOOR_BY_KIND.get(kind, ("wood",))
-    palette = _FLOOR_PALETTES[options[int(rng.integers(len(options)))]]
+def _floor_color(kind: str, params: HouseStyle, rng) -> np.ndarray:
+    options = params.floor_by_kind.get(kind) or (next(iter(params.floor_palettes)),)
+    palette = params.floor_palettes[options[int(rng.integers(len(options)))]]
     base = np.array(palette[int(rng.integers(len(palette)))], np.int16)
     return _jitter(base[None], 10, rng)[0].astype(np.uint8)
