@@ -9,7 +9,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= outputs/demo
 
-.PHONY: setup test lint demo clean-venv
+.PHONY: setup test lint demo clean-venv reproduce reproduce-small
 
 setup: $(STAMP)
 
@@ -28,6 +28,25 @@ test: setup
 
 demo: setup
 	$(PY) -m lerobot_muvla.demo --out $(OUT)
+
+# The full-scale run behind docs/RESULTS.md, then the report (docs/reproduce.md: profiles, output tree,
+# wall time). Resumable: after an interruption run the same make command again. --keep-going: a failed
+# step only blocks the steps that need it; the report is written from whatever exists, and make still
+# fails if any step did. Overrides: make reproduce OUT=dir PROFILE=file ONLY=eval
+PROFILE ?= policies/reproduce.json
+RESULTS ?= docs/RESULTS.md
+IMAGES ?= docs/images/results
+ONLY ?= collect,build,train,eval
+
+reproduce: OUT = outputs/reproduce
+reproduce-small: OUT = outputs/reproduce_small
+reproduce-small: PROFILE = policies/reproduce_small.json
+reproduce-small: RESULTS = $(OUT)/RESULTS.md
+reproduce-small: IMAGES = $(OUT)/images
+
+reproduce reproduce-small: setup
+	$(PY) -m lerobot_muvla.reproduce --profile $(PROFILE) --out $(OUT) --only $(ONLY) --keep-going; rc=$$?; \
+	$(PY) -m lerobot_muvla.report $(OUT) --results $(RESULTS) --images $(IMAGES) && exit $$rc
 
 clean-venv:
 	rm -rf $(VENV)
