@@ -20,6 +20,13 @@ def test_score_by_hand():
         score(stated, truth[:1])
 
 
+def test_a_generation_cut_off_in_its_object_list_is_scored_on_its_complete_items():
+    cut = "Objects: a chair ahead about 1 m; a bed left about 2 m; a pla"
+    assert stated_facts(cut) == {("chair", "ahead", "about 1 m"), ("bed", "left", "about 2 m")}
+    done = "Objects: a chair ahead about 1 m. Space: ahead free for about 1 m"
+    assert stated_facts(done) == {("chair", "ahead", "about 1 m")}
+
+
 @pytest.fixture(scope="module")
 def stage1(tmp_path_factory):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset

@@ -30,10 +30,21 @@ def truth_facts(facts_json: str) -> set[Fact]:
     return {(o["category"], o["direction"], o["distance"]) for o in json.loads(facts_json)["objects"]}
 
 
+def close_objects_sentence(text: str) -> str:
+    """A generation cut off inside its "Objects: ...;" sentence, closed after its last complete item
+    (so a long list is scored on what was said, not dropped for lack of the final full stop)."""
+    start = text.find("Objects: ")
+    if start < 0 or ". " in text[start:] or text.rstrip().endswith("."):
+        return text
+    body = text[start:]
+    cut = body.rfind("; ")
+    return text[:start] + (body[:cut] if cut >= 0 else body) + "."
+
+
 def stated_facts(text: str) -> set[Fact]:
     from lerobot_muvla.mapping.describe import parse_object_facts
 
-    return {(c, d, b) for c, d, b, _ in parse_object_facts(text)}
+    return {(c, d, b) for c, d, b, _ in parse_object_facts(close_objects_sentence(text))}
 
 
 def score(stated: list[set[Fact]], truth: list[set[Fact]]) -> dict[str, float]:
