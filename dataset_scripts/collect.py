@@ -17,6 +17,7 @@ from lerobot_muvla.data.collect import CollectConfig, collect, format_summary
 from lerobot_muvla.data.mapstream import MapConfig
 from lerobot_muvla.data.plan import parse_shard
 from lerobot_muvla.data.sources import DEFAULT_MIX
+from lerobot_muvla.data.trajectory import DEFAULT_LEVEL
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -46,7 +47,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--no-compress",
         action="store_true",
-        help="store episode files uncompressed (~100 KB/frame, not ~3 KB)",
+        help="store episode files uncompressed (~100 KB/frame, not ~4 KB)",
+    )
+    p.add_argument(
+        "--compress-level",
+        type=int,
+        default=DEFAULT_LEVEL,
+        help="zlib level 1..9 of the episode files (default %(default)s: fastest; 6 makes them ~1.5x smaller)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
@@ -67,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
             first_house=args.first_house,
             max_steps=args.max_steps,
             compress=not args.no_compress,
+            compress_level=args.compress_level,
             progress=not args.no_progress,
             map=MapConfig(
                 map_size=args.map_size,

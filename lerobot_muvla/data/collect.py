@@ -22,6 +22,7 @@ from lerobot_muvla.data.mapstream import MapConfig
 from lerobot_muvla.data.plan import SPLIT, house_episodes, house_index, shard_indices, source_for
 from lerobot_muvla.data.sources import DEFAULT_MIX, parse_mix
 from lerobot_muvla.data.trajectory import (
+    DEFAULT_LEVEL,
     episode_path,
     list_trajectories,
     load_meta,
@@ -46,7 +47,8 @@ class CollectConfig:
     episodes_per_house: int = 10
     first_house: int = 0
     max_steps: int = MAX_EPISODE_STEPS
-    compress: bool = True  # zlib: ~37x smaller episode files for ~0.5 ms per frame
+    compress: bool = True  # zlib: ~25x smaller episode files for ~0.25 ms per frame (level 1)
+    compress_level: int = DEFAULT_LEVEL  # zlib level 1..9 (6: ~1.5x smaller files, ~2x slower)
     progress: bool = True
     map: MapConfig = field(default_factory=MapConfig)
 
@@ -57,6 +59,8 @@ class CollectConfig:
             raise ValueError(f"--episodes-per-house must be >= 1, got {self.episodes_per_house}")
         if not 1 <= self.max_steps <= MAX_EPISODE_STEPS:
             raise ValueError(f"--max-steps must lie in 1..{MAX_EPISODE_STEPS}, got {self.max_steps}")
+        if not 1 <= self.compress_level <= 9:
+            raise ValueError(f"--compress-level must lie in 1..9, got {self.compress_level}")
         if self.workers is not None and self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
         parse_mix(self.mix)  # fail early on a bad mix
@@ -90,6 +94,12 @@ _WORKER_STATE: dict = {}
 
 
 def _worker_init() -> None:
+    """One thread per worker: a worker is one core. OpenCV's own pool (2 threads here) made each
+    small labelling or dilation ~7x slower on a loaded machine, and the language model's short
+    batches are faster single-threaded."""
+    import cv2
+
+    cv2.setNumThreads(1)
     try:
         import torch
 
@@ -136,7 +146,7 @@ def collect_house(
         slot = index % cfg.episodes_per_house
         traj = run_episode(env, slot, agent, stream, index, source, cfg.seed, timings)
         t1 = time.perf_counter()
-        save_trajectory(cfg.out, traj, compress=cfg.compress)
+        save_trajectory(cfg.out, traj, compress=cfg.compress, level=cfg.compress_level)
         if timings is not None:
             timings["write"] = timings.get("write", 0.0) + time.perf_counter() - t1
         out.append(_row(traj.meta))

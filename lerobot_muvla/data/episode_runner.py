@@ -4,17 +4,21 @@ Per frame t the recorder keeps the observation the policy would get (RGB, GPS+co
 image built by MapStream from that frame's depth, semantics and pose, the action a_t, the privileged
 d_t and the map texts: D_t = {I_t, a_0..a_t} (the paper's definition, a_t included: it is a training
 target, never an input) and the template CoT. d_T after the last action closes the distance series.
+
+A map-building demonstrator (FBE, L3MVN) fuses every frame into its own SemanticMapper; when that
+mapper has the stream's settings it builds the very same map, so the recorder reads it
+(MapStream.update_from) instead of fusing each frame a second time.
 """
 
 from __future__ import annotations
 
-import json
 import time
 import zlib
 from dataclasses import asdict
 
 import numpy as np
 
+from lerobot_muvla.agents.explorer import ExplorerAgent
 from lerobot_muvla.data.mapstream import MapStream
 from lerobot_muvla.data.sources import NoisyAgent, Source
 from lerobot_muvla.data.trajectory import Trajectory
@@ -43,17 +47,24 @@ def run_episode(
     sim = env.sim
     agent.reset(sim, episode_rng(seed, index))
     stream.reset()
+    shared = shared_mapper(agent, stream)
     goal = sim.episode.goal
     rgb, maps, states, actions, dist, collided = [], [], [], [], [], []
     descriptions, cots, facts_json = [], [], []
     truncated = False
     while True:
-        map_image = stream.update(obs["depth"], obs["semantic"], obs["agent_pos"])[0]
-        clock.lap("map")
+        if shared is None:
+            map_image = stream.update(obs["depth"], obs["semantic"], obs["agent_pos"])[0]
+            clock.lap("map")
+            action = agent.act(obs)
+            clock.lap("agent")
+        else:
+            action = agent.act(obs)  # fuses this frame into the shared map first thing
+            clock.lap("agent")
+            map_image = stream.update_from(shared, obs["agent_pos"])[0]
+            clock.lap("map")
         facts = stream.facts(0, goal)
         clock.lap("facts")
-        action = agent.act(obs)
-        clock.lap("agent")
         actions.append(action)
         description, cot = stream.texts(facts, actions)
         rgb.append(obs["pixels"]["rgb"])
@@ -62,7 +73,7 @@ def run_episode(
         dist.append(sim.distance_to_goal)
         descriptions.append(description)
         cots.append(cot)
-        facts_json.append(json.dumps(asdict(facts), separators=(",", ":")))
+        facts_json.append(stream.facts_json(facts))
         clock.lap("text")
         obs, _, terminated, env_truncated, info = env.step(np.array([action], np.float32))
         collided.append(bool(sim.collided))
@@ -110,6 +121,16 @@ def run_episode(
         cot=cots,
         facts=facts_json,
     )
+
+
+def shared_mapper(agent: NoisyAgent, stream: MapStream):
+    """The demonstrator's own mapper when it builds exactly the stream's map (else None). An
+    ExplorerAgent fuses the observation into it at the start of every act()."""
+    base = getattr(agent, "base", agent)
+    mapper = getattr(base, "mapper", None)
+    if isinstance(base, ExplorerAgent) and stream.can_follow(mapper):
+        return mapper
+    return None
 
 
 class _Clock:

@@ -15,9 +15,24 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from lerobot_muvla.constants import CAMERA_HEIGHT, HFOV_DEG, MAX_DEPTH, MIN_DEPTH
-from lerobot_muvla.data.fastfacts import TrajectorySummary, fast_mapper_facts
+from lerobot_muvla.data.fastfacts import TrajectorySummary, facts_json, fast_mapper_facts
 from lerobot_muvla.mapping import EgoMapRenderer, SemanticMapper, generate_cot, map_description
 from lerobot_muvla.mapping.facts import MapFacts
+
+# What decides the map a SemanticMapper builds from a frame sequence (mapping/mapper.py).
+_MAPPER_SETTINGS = (
+    "num_envs", "map_size", "cell_size", "image_height", "image_width", "hfov_deg", "focal",
+    "camera_height", "min_depth", "max_depth", "z_low", "z_high", "obstacle_threshold",
+    "category_threshold", "fill", "connect",
+)  # fmt: skip
+
+
+def mapper_settings(mapper: SemanticMapper) -> tuple | None:
+    """The settings that decide a mapper's map, or None when it adds semantic noise (its random
+    stream makes two mappers differ even with equal settings)."""
+    if mapper.noise.active:
+        return None
+    return tuple(getattr(mapper, k) for k in _MAPPER_SETTINGS)
 
 
 @dataclass(frozen=True)
@@ -64,15 +79,22 @@ class MapStream:
         )
         self.renderer = EgoMapRenderer(crop_m=c.crop_m, size=c.image_size)
         self.summaries = [TrajectorySummary() for _ in range(num_envs)]
+        self._caches: list[dict] = [{} for _ in range(num_envs)]  # fastfacts' per-map component cache
+        self._source: SemanticMapper | None = None  # a followed mapper (update_from), until reset
+        self._settings = mapper_settings(self.mapper)
 
     def reset(self, env_ids=None) -> None:
         ids = self.mapper._env_list(env_ids)
         self.mapper.reset(ids)
         for b in ids:
             self.summaries[b].reset()
+            self._caches[b].clear()
+        self._source = None
 
     def update(self, depth, semantic, pose, env_ids=None) -> np.ndarray:
         """Fuse one frame per env; returns their (B, S, S, 3) uint8 egocentric map images."""
+        if self._source is not None:
+            raise RuntimeError("MapStream.update after update_from in one episode: call reset() first")
         ids = self.mapper._env_list(env_ids)
         pose = np.asarray(pose, np.float64).reshape(len(ids), 3)
         self.mapper.update(depth, semantic, pose, ids)
@@ -80,9 +102,46 @@ class MapStream:
             self.summaries[b].add(pose[i])
         return self.renderer(self.mapper, ids)
 
+    def can_follow(self, mapper) -> bool:
+        """Whether ``mapper`` builds exactly the map this one-env stream would build itself."""
+        return (
+            isinstance(mapper, SemanticMapper)
+            and self.mapper.num_envs == 1
+            and self._settings is not None
+            and mapper_settings(mapper) == self._settings
+        )
+
+    def update_from(self, mapper: SemanticMapper, pose) -> np.ndarray:
+        """update() for a one-env stream whose frames a same-settings ``mapper`` (can_follow) has
+        already fused since the last reset, this frame included (a map-building agent's own map):
+        reads that map instead of fusing every frame twice. Returns the (1, S, S, 3) map image."""
+        if self._source is None:
+            if not self.can_follow(mapper):
+                raise ValueError("MapStream.update_from: the mapper's settings differ from this stream's")
+            if self.summaries[0].count:
+                raise RuntimeError("MapStream.update_from after update in one episode: call reset() first")
+        elif mapper is not self._source:
+            raise RuntimeError("MapStream.update_from: another mapper than earlier this episode")
+        pose = tuple(np.asarray(pose, np.float64).reshape(3).tolist())
+        summary, poses = self.summaries[0], mapper._poses[0]
+        if len(poses) != summary.count + 1 or poses[-1] != pose:
+            raise RuntimeError(
+                f"MapStream.update_from: the mapper holds {len(poses)} frames, the last at "
+                f"{poses[-1] if poses else None}; expected {summary.count + 1}, the last at {pose}"
+            )
+        self._source = mapper
+        summary.add(pose)
+        return self.renderer(mapper, [0])
+
     def facts(self, env_id: int = 0, goal: str | None = None) -> MapFacts:
         """Structured facts of one env's map at its latest pose (what I_t and the CoT state)."""
-        return fast_mapper_facts(self.mapper, self.summaries[env_id], env_id, goal)
+        mapper = self._source if self._source is not None else self.mapper
+        return fast_mapper_facts(mapper, self.summaries[env_id], env_id, goal, self._caches[env_id])
+
+    @staticmethod
+    def facts_json(facts: MapFacts) -> str:
+        """The facts as the compact JSON stored per frame (json.dumps(asdict(facts)), faster)."""
+        return facts_json(facts)
 
     @staticmethod
     def texts(facts: MapFacts, actions) -> tuple[str, str]:

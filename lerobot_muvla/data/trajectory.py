@@ -21,6 +21,7 @@ EPISODES_DIR = "episodes"
 FILE_PATTERN = "episode_{:07d}.npz"
 ARRAY_KEYS = ("rgb", "map", "state", "action", "distance", "collided")
 TEXT_KEYS = ("description", "cot", "facts")
+DEFAULT_LEVEL = 1  # zlib level of compressed episode files (numpy's savez_compressed uses 6)
 
 
 @dataclass
@@ -75,8 +76,24 @@ def _json_bytes(obj) -> np.ndarray:
     return np.frombuffer(json.dumps(obj, separators=(",", ":")).encode(), np.uint8)
 
 
-def save_trajectory(root: str | os.PathLike, traj: Trajectory, compress: bool = False) -> Path:
-    """Atomically write ``traj`` as episode_<index>.npz under root/episodes."""
+def _write_npz(f, arrays: dict[str, np.ndarray], level: int | None) -> None:
+    """np.savez (level None) or np.savez_compressed at a chosen zlib level: the same members
+    ("<key>.npy") that np.load reads back. Level 1 deflates the flat-shaded frames about 2x faster
+    than numpy's fixed level 6, for files ~1.5x larger."""
+    method = zipfile.ZIP_STORED if level is None else zipfile.ZIP_DEFLATED
+    with zipfile.ZipFile(f, mode="w", compression=method, compresslevel=level, allowZip64=True) as zf:
+        for key, arr in arrays.items():
+            with zf.open(f"{key}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(arr), allow_pickle=False)
+
+
+def save_trajectory(
+    root: str | os.PathLike, traj: Trajectory, compress: bool = False, level: int = DEFAULT_LEVEL
+) -> Path:
+    """Atomically write ``traj`` as episode_<index>.npz under root/episodes (zlib ``level`` 1..9
+    when ``compress``)."""
+    if not 1 <= level <= 9:
+        raise ValueError(f"zlib compression level must lie in 1..9, got {level}")
     traj.validate()
     path = episode_path(root, traj.index)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -87,7 +104,7 @@ def save_trajectory(root: str | os.PathLike, traj: Trajectory, compress: bool = 
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.{os.getpid()}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            (np.savez_compressed if compress else np.savez)(f, **arrays)
+            _write_npz(f, arrays, level if compress else None)
             f.flush()
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)  # mkstemp creates 0600

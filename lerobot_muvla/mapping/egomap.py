@@ -48,7 +48,7 @@ def _render(labels, x, y, yaw, crop_m, cell, supersample, palette, arrow, arrow_
                 out[v, u, 1] = arrow_color[1]
                 out[v, u, 2] = arrow_color[2]
                 continue
-            best = 0
+            best = np.uint8(0)  # the labels' type: max() below stays in one type
             for a in range(supersample):
                 vv = v + (a + 0.5) * step
                 for b in range(supersample):
@@ -60,6 +60,12 @@ def _render(labels, x, y, yaw, crop_m, cell, supersample, palette, arrow, arrow_
                     if gc >= -1.0 and gr >= -1.0:
                         col0 = int(gc + 1.0) - 1
                         row0 = int(gr + 1.0) - 1
+                        if 0 <= row0 and row0 + 1 < m and 0 <= col0 and col0 + 1 < m:  # inside: 4 cells
+                            best = max(
+                                best, labels[row0, col0], labels[row0, col0 + 1],
+                                labels[row0 + 1, col0], labels[row0 + 1, col0 + 1],
+                            )  # fmt: skip
+                            continue
                         for row in range(max(row0, 0), min(row0 + 2, m)):
                             for col in range(max(col0, 0), min(col0 + 2, m)):
                                 code = labels[row, col]
