@@ -209,7 +209,10 @@ class MUVLAPolicy(PreTrainedPolicy):
         """
         if self._feature_caches is None:
             budget = self.config.feature_cache_mb * 2**20
-            self._feature_caches = {"obs": FrozenFeatureCache(budget // 2), "map": FrozenFeatureCache(budget // 2)}
+            self._feature_caches = {
+                "obs": FrozenFeatureCache(budget // 2),
+                "map": FrozenFeatureCache(budget // 2),
+            }
         n = self.config.n_history
         index = index.reshape(-1).long().tolist()
         b = len(index)
@@ -294,7 +297,9 @@ class MUVLAPolicy(PreTrainedPolicy):
         """The instruction followed by <sep>: tells the LLM to reason (CoT) rather than describe."""
         sep = self.model.sep_token_id
         col = torch.full((ids.shape[0], 1), sep, dtype=ids.dtype, device=ids.device)
-        return torch.cat([ids, col], dim=1), torch.cat([mask.bool(), torch.ones_like(col, dtype=torch.bool)], 1)
+        return torch.cat([ids, col], dim=1), torch.cat(
+            [mask.bool(), torch.ones_like(col, dtype=torch.bool)], 1
+        )
 
     def _behavior_cloning_loss(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Stage 2: L_BC (teacher-forced CE on the next chunk_size actions) + w * L_text(D_t) on a
@@ -362,7 +367,9 @@ class MUVLAPolicy(PreTrainedPolicy):
         if self.config.reward_type == "instant":
             rewards, pad = rewards[:, :1], None if pad is None else pad[:, :1]
         if not bool(torch.isfinite(rewards).all()):
-            raise ValueError(f"{REWARD_KEY} holds non-finite values; run dataset_scripts/check.py on the dataset")
+            raise ValueError(
+                f"{REWARD_KEY} holds non-finite values; run dataset_scripts/check.py on the dataset"
+            )
         return rtg_from_rewards(rewards, self.config.rtg_gamma, pad)
 
     @torch.no_grad()

@@ -101,7 +101,9 @@ def load_ablations(recipes: Path) -> dict[str, Ablation]:
     for ab in out.values():
         for ref in (ab.base, ab.alias_of):
             if ref is not None and (ref not in out or out[ref].alias_of is not None):
-                raise ValueError(f"{path}: ablation {ab.name!r} refers to {ref!r}, which is not a trained ablation")
+                raise ValueError(
+                    f"{path}: ablation {ab.name!r} refers to {ref!r}, which is not a trained ablation"
+                )
         if ab.alias_of is not None and ab.upto not in out[ab.alias_of].stages:
             raise ValueError(f"{path}: ablation {ab.name!r}: {ab.alias_of!r} has no stage {ab.upto}")
     return out

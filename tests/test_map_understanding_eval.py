@@ -9,7 +9,10 @@ from lerobot_muvla.eval.map_understanding import CONDITIONS, evaluate, score, st
 
 
 def test_score_by_hand():
-    truth = [{("chair", "ahead", "about 1 m"), ("bed", "left", "about 2 m")}, {("sofa", "right", "about 3 m")}]
+    truth = [
+        {("chair", "ahead", "about 1 m"), ("bed", "left", "about 2 m")},
+        {("sofa", "right", "about 3 m")},
+    ]
     stated = [{("chair", "ahead", "about 1 m"), ("bed", "right", "about 2 m")}, set()]
     s = score(stated, truth)
     assert s["fact_precision"] == 0.5 and s["fact_recall"] == pytest.approx(1 / 3, abs=1e-4)

@@ -126,9 +126,7 @@ def test_cached_frame_tokens_decide_exactly_as_raw_frames():
     raw = generate(**{**inputs, "history_pad": torch.zeros_like(inputs["history_pad"])})
     torch.testing.assert_close(cached[-1], raw)
     tokens = policy._inference_inputs(inference_obs(batch, 3))
-    pooled = policy.model.encode_observations(
-        tokens["rgb_history"], tokens["history_pad"], tokens["rgb"]
-    )
+    pooled = policy.model.encode_observations(tokens["rgb_history"], tokens["history_pad"], tokens["rgb"])
     direct = policy.model.encode_observations(
         inputs["rgb_history"], torch.zeros_like(inputs["history_pad"]), inputs["rgb"]
     )

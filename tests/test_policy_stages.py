@@ -50,9 +50,7 @@ def snapshot(policy: MUVLAPolicy) -> dict[str, dict[str, torch.Tensor]]:
 
 def changed_parts(before: dict, after: dict) -> set[str]:
     return {
-        part
-        for part in before
-        if any(not torch.equal(before[part][k], after[part][k]) for k in before[part])
+        part for part in before if any(not torch.equal(before[part][k], after[part][k]) for k in before[part])
     }
 
 
@@ -63,7 +61,9 @@ def test_stage1_loss_is_the_mean_of_description_and_cot_text_losses():
     loss, info = policy.forward(batch)
     ids, mask = policy._instruction(batch)
     map_image = policy._map_image(batch)
-    desc = policy.model.forward_text(map_image, ids, mask, *policy._text_target(batch, DESCRIPTION_IDS_KEY, ""))
+    desc = policy.model.forward_text(
+        map_image, ids, mask, *policy._text_target(batch, DESCRIPTION_IDS_KEY, "")
+    )
     cot = policy.model.forward_text(
         map_image, *policy._cot_prompt(ids, mask), *policy._text_target(batch, COT_IDS_KEY, "")
     )
@@ -120,7 +120,9 @@ def test_stage3_loss_matches_a_hand_computation(weighting):
     per_sample = (ce * valid).sum(1) / valid.sum(1)
     gammas = torch.tensor([1.0, 0.9, 0.81, 0.729])
     rtg = (batch["next.reward"] * ~batch["next.reward_is_pad"] * gammas).sum(1)
-    weight = {"softplus": torch.log1p(torch.exp(rtg)), "none": torch.ones(4), "exp": torch.exp(rtg)}[weighting]
+    weight = {"softplus": torch.log1p(torch.exp(rtg)), "none": torch.ones(4), "exp": torch.exp(rtg)}[
+        weighting
+    ]
     delta = out["rtg"] - rtg
     expectile = (torch.where(delta < 0, 1 - 0.3, 0.3) * delta**2).mean()
     expected = (weight * per_sample).mean() + 0.5 * expectile

@@ -81,9 +81,15 @@ def test_rerun_skips_finished_stages_and_resumes_an_interrupted_one(three_stages
 
 def test_ablations_file_and_errors(tmp_path, capsys):
     ablations = load_ablations(Path(__file__).resolve().parent.parent / "policies")
-    assert {"full", "only_stage2", "no_map", "no_cot", "no_description", "no_reward_head", "weight_exp"} <= set(
-        ablations
-    )
+    assert {
+        "full",
+        "only_stage2",
+        "no_map",
+        "no_cot",
+        "no_description",
+        "no_reward_head",
+        "weight_exp",
+    } <= set(ablations)
     assert ablations["no_reward_head"].base == "full" and ablations["no_reward_head"].stages == [3]
     assert main(["--data", str(tmp_path), "--ablation", "nope"]) == 1
     assert "unknown ablation 'nope'" in capsys.readouterr().err

@@ -310,7 +310,7 @@ class MUVLANetwork(nn.Module):
         if isinstance(rgb, EncodedFrames) != isinstance(rgb_history, EncodedFrames):
             raise TypeError("rgb and rgb_history must both be images or both be EncodedFrames")
         if isinstance(rgb, EncodedFrames):
-            grid, dim = self.obs_encoder.grid_size ** 2, self.obs_encoder.feature_dim
+            grid, dim = self.obs_encoder.grid_size**2, self.obs_encoder.feature_dim
             for name, x, shape in (
                 ("rgb", rgb, (b, grid, dim)),
                 ("rgb_history", rgb_history, (b, cfg.n_history, grid, dim)),
