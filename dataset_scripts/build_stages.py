@@ -34,7 +34,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-cot", action="store_true", help="stage1 without the CoT target (ablation)")
     p.add_argument("--no-description", action="store_true", help="stage1 without the D_t target (ablation)")
     p.add_argument("--stop-share", type=float, default=0.10, help="stage2 target share of STOP frames")
-    p.add_argument("--stop-clip-frames", type=int, default=4, help="frames per stop-augmentation clip")
+    p.add_argument(
+        "--stop-clip-frames",
+        type=int,
+        default=7,
+        help="frames per stop-augmentation clip (>= chunk 4 + history 3, so no padded-history sample's chunk reaches the STOP)",
+    )
     p.add_argument("--max-stop-copies", type=int, default=50, help="cap on copies per correct STOP")
     p.add_argument("--reward", choices=REWARD_TYPES, default="progress4", help="what next.reward holds")
     p.add_argument("--rtg-horizon", type=int, default=4, help="K of the reference reward.rtg column")

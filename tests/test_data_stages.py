@@ -68,6 +68,22 @@ def test_delta_indices_shapes_and_pad_masks(fx):
     assert set(torch.unique(batch["action"]).tolist()) <= {0.0, 1.0, 2.0, 3.0}
 
 
+def test_no_padded_history_sample_of_a_stop_clip_reaches_its_stop(fx):
+    """Stop clips start LeRobot episodes: their first samples have padded history. None of those may
+    see the clip's STOP in its action chunk, or the policy learns to stop 4 steps into every episode."""
+    ds = _dataset(fx["stage2"], delta_timestamps=_deltas(_dataset(fx["stage2"]), extra=()))
+    eps = _episodes(fx["stage2"])
+    clips = eps[eps["muvla/augmented"] & (eps["length"] == 7)]
+    assert len(clips) > 0
+    for start, end in zip(clips["dataset_from_index"], clips["dataset_to_index"], strict=True):
+        for i in range(int(start), int(end)):
+            item = ds[i]
+            chunk = item["action"][~item["action_is_pad"]]
+            if item[f"{F.RGB}_is_pad"].any():
+                assert not (chunk == 0).any(), f"frame {i}: padded history, STOP in its chunk"
+        assert (ds[int(end) - 1]["action"][0] == 0).item()
+
+
 def test_text_reaches_the_policy_through_lerobot_train_preprocessor(fx):
     """LeRobotDataset (delta indices [-3..0] / [0..3]) -> DataLoader -> LeRobot's own preprocessor
     factory (rename, batch, device, normalise with the dataset's stats; batch_to_transition /
@@ -166,7 +182,7 @@ def test_stage_contents(fx):
     f2, e2 = _frames(fx["stage2"]), _episodes(fx["stage2"])
     assert (f2[F.ACTION] == 0).mean() >= 0.10 > (f3[F.ACTION] == 0).mean()
     clips = e2[e2["muvla/augmented"]]
-    assert len(clips) > 0 and (clips["length"] <= 4).all()
+    assert len(clips) > 0 and (clips["length"] <= 7).all()
     src = e2.set_index("episode_index").loc[clips["muvla/source_episode"]]
     assert src["muvla/success"].all() and not src["muvla/augmented"].any()
     real = e2[~e2["muvla/augmented"]]

@@ -2,9 +2,12 @@
 particular focus on increasing the frequency of stop actions").
 
 Method: a correct STOP is the last frame of a successful episode. Each is copied k times as a short
-extra episode holding its last ``clip_frames`` frames (default 4: the STOP frame keeps its real
-history t-3..t under observation_delta_indices [-3..0]; the other clip frames come along, so a clip
-adds 1 STOP and clip_frames - 1 other frames). k is the smallest integer with
+extra episode holding its last ``clip_frames`` frames, so a clip adds 1 STOP and clip_frames - 1
+other frames. The default, 7 = chunk_size + n_history, is the shortest clip in which every sample
+whose action chunk (t..t+3) reaches the STOP also has its real history t-3..t-1: a clip starts a
+LeRobot episode, so its first 3 samples get padded history, and with a 4-frame clip the first
+sample was an "episode start" whose chunk ends in STOP — a policy trained on it learnt to stop 4
+steps into every episode (measured: 34 of 50 val episodes stopped, most at step 4). k is the smallest integer with
 (S + k C) / (N + k W) >= target, S the STOP frames, C the correct STOPs, N the frames, W the frames
 all clips of one round add; when even k -> infinity cannot reach the target (C / W < target), k is
 capped at max_copies and the achieved share is reported.
@@ -48,7 +51,7 @@ def plan_stop_augmentation(
     called_stop: list[bool],
     success: list[bool],
     target_share: float = 0.10,
-    clip_frames: int = 4,
+    clip_frames: int = 7,
     max_copies: int = 50,
 ) -> StopAugmentation:
     """How many copies of each correct STOP clip reach target_share of STOP frames."""

@@ -43,7 +43,7 @@ class BuildConfig:
     with_cot: bool = True
     with_description: bool = True
     stop_share: float = 0.10
-    stop_clip_frames: int = 4
+    stop_clip_frames: int = 7  # chunk_size + n_history: see data/augment.py
     max_stop_copies: int = 50
     reward: str = "progress4"
     rtg_horizon: int = HORIZON
