@@ -104,3 +104,31 @@ def test_roc_auc_counts_ties_as_half():
     assert roc_auc(np.array([0, 0, 1, 1]), np.array([0.1, 0.2, 0.8, 0.9])) == 1.0
     assert roc_auc(np.array([0, 1, 0, 1]), np.array([0.1, 0.9, 0.8, 0.2])) == 0.75  # 3 of 4 pairs
     assert roc_auc(np.array([0, 1]), np.array([0.5, 0.5])) == 0.5
+
+
+def test_frontier_head_learns_from_frontier_labels(prior):
+    from lerobot_muvla.agents.language_head import FrontierHeadPrior
+
+    # Synthetic frontier samples: next to a sink the toilet is close, next to a sofa far away.
+    sets = [("sink",), ("sink", "towel"), ("sofa",), ("sofa", "tv_monitor"), (), ()] * 20
+    geo = [1.0, 2.0, 8.0, 9.0, 2.5, 3.5] * 20
+    head = FrontierHeadPrior(lm=prior, samples={"toilet": (sets, geo)})
+    assert head.relevance("toilet", ["sink"]) > 0.5 and head.relevance("toilet", ["sofa"]) < -0.5
+    assert head.relevance("toilet", []) == 0.0  # relative to a frontier with nothing near it
+    assert head.relevance("toilet", ["toilet"]) == 0.0  # the goal itself is never a cue
+    with pytest.raises(ValueError, match="all one label"):
+        FrontierHeadPrior(lm=prior, samples={"toilet": (sets, [9.0] * len(sets))})
+
+
+def test_frontier_samples_are_labelled_at_fbe_frontiers():
+    from lerobot_muvla.agents.language_head import frontier_samples
+    from lerobot_muvla.constants import CATEGORIES, GOAL_CATEGORIES
+
+    samples = frontier_samples(1000, 1001, episodes_per_house=1)
+    assert set(samples) == set(GOAL_CATEGORIES)
+    assert sum(len(s) for s, _ in samples.values()) > 0
+    for goal, (sets, geo) in samples.items():
+        assert len(sets) == len(geo)
+        assert all(np.isfinite(d) and d >= 0 for d in geo)
+        assert all(goal not in s and len(s) <= 4 and set(s) <= set(CATEGORIES) for s in sets)
+    assert frontier_samples(1000, 1001, episodes_per_house=1) == samples  # deterministic

@@ -10,6 +10,8 @@ all-MiniLM-L6-v2 in one of L3MVN's two paradigms:
   of train houses (language_head.py); relevance in nats of log-odds ratio.
 - "zero_shot": cosine similarity with the goal phrase, contrasted and z-scored (language.py);
   relevance in standard deviations.
+- "frontier_head": the same kind of head, fit on frontiers met by FBE in train houses, predicting
+  "a goal view point lies within 3 m of this frontier" (language_head.FrontierHeadPrior).
 A frontier with no object near it scores 0 (neutral); positive relevance attracts, negative repels,
 semantic_weight_m metres per unit. The current frontier's stickiness (explorer.py) keeps a choice
 once made, so that newly seen objects redirect the agent only when they clearly outscore it.
@@ -28,7 +30,7 @@ from lerobot_muvla.agents.language import LanguagePrior
 from lerobot_muvla.constants import CATEGORIES, CELL_SIZE
 from lerobot_muvla.mapping.grid import CH_CATEGORY0
 
-PARADIGMS = ("feed_forward", "zero_shot")
+PARADIGMS = ("feed_forward", "zero_shot", "frontier_head")
 _SHARED: dict[str, object] = {}
 _POOL = 4  # object distances on 20 cm cells: plenty for a 2 m radius, 16x cheaper
 
@@ -52,14 +54,16 @@ def shared_prior(paradigm: str = "feed_forward"):
         from lerobot_muvla.agents.language_head import FeedForwardPrior
 
         _SHARED[paradigm] = FeedForwardPrior(lm=_SHARED["zero_shot"])
+    if paradigm == "frontier_head" and paradigm not in _SHARED:
+        from lerobot_muvla.agents.language_head import FrontierHeadPrior
+
+        _SHARED[paradigm] = FrontierHeadPrior(lm=_SHARED["zero_shot"])
     return _SHARED[paradigm]
 
 
-def nearby_categories(
-    category_maps: np.ndarray, frontier_cells: list[np.ndarray], radius_cells: float, max_objects: int
-) -> list[tuple[str, ...]]:
-    """Per frontier, the categories (C, h, w maps) with a cell within radius_cells of one of its
-    cells, nearest first, at most max_objects."""
+def category_distances(category_maps: np.ndarray, frontier_cells: list[np.ndarray]) -> np.ndarray:
+    """(n_frontiers, C) distance in cells from each frontier to the nearest cell of each category
+    (C, h, w maps), on 20 cm cells; inf where a category is not mapped."""
     c, h, w = category_maps.shape
     hh, ww = -(-h // _POOL), -(-w // _POOL)
     pooled = np.zeros((c, hh * _POOL, ww * _POOL), np.uint8)
@@ -71,11 +75,24 @@ def nearby_categories(
         dt = cv2.distanceTransform((pooled[k] == 0).astype(np.uint8), cv2.DIST_L2, 3)
         for i, cells in enumerate(frontier_cells):
             dists[i, k] = float(dt[cells[:, 0] // _POOL, cells[:, 1] // _POOL].min()) * _POOL
+    return dists
+
+
+def near_sets(dists: np.ndarray, radius_cells: float, max_objects: int) -> list[tuple[str, ...]]:
+    """Per row of category_distances, the categories within radius_cells, nearest first."""
     out = []
     for row in dists:
         near = [k for k in np.argsort(row, kind="stable") if row[k] <= radius_cells][:max_objects]
         out.append(tuple(CATEGORIES[k] for k in near))
     return out
+
+
+def nearby_categories(
+    category_maps: np.ndarray, frontier_cells: list[np.ndarray], radius_cells: float, max_objects: int
+) -> list[tuple[str, ...]]:
+    """Per frontier, the categories (C, h, w maps) with a cell within radius_cells of one of its
+    cells, nearest first, at most max_objects."""
+    return near_sets(category_distances(category_maps, frontier_cells), radius_cells, max_objects)
 
 
 @register_agent("l3mvn")
