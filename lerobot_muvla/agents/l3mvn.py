@@ -135,3 +135,14 @@ class L3MVNZeroShotAgent(L3MVNAgent):
 
     def __init__(self, seed: int = 0, config: L3MVNConfig | None = None, prior=None, **kw):
         super().__init__(seed=seed, config=config or L3MVNConfig(paradigm="zero_shot"), prior=prior, **kw)
+
+
+@register_agent("l3mvn_fh")
+class L3MVNFrontierHeadAgent(L3MVNAgent):
+    """The frontier-head paradigm: the prior fitted on goal distances at real frontiers of train
+    houses (docs/agents.md); about 2 minutes of fitting once per process."""
+
+    name = "l3mvn_fh"
+
+    def __init__(self, seed: int = 0, config: L3MVNConfig | None = None, prior=None, **kw):
+        super().__init__(seed=seed, config=config or L3MVNConfig(paradigm="frontier_head"), prior=prior, **kw)

@@ -12,7 +12,7 @@ import sys
 from lerobot_muvla.eval.metrics import aggregate
 from lerobot_muvla.sim.episodes import EVAL_SPLITS, load_episodes, pinned_episode_file
 
-AGENT_CHOICES = ("oracle", "random", "fbe", "l3mvn", "l3mvn_zs")
+AGENT_CHOICES = ("oracle", "random", "fbe", "l3mvn", "l3mvn_zs", "l3mvn_fh")
 
 
 def build_parser() -> argparse.ArgumentParser:
