@@ -26,7 +26,11 @@ from pathlib import Path
 STAGE_NAMES = {1: "map_understanding", 2: "behavior_cloning", 3: "reward_amplification"}
 DONE_FILE = "DONE"
 REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_RECIPES = REPO_ROOT / "policies"
+# The checkout's policies/ (editable installs), else the copy a wheel installs under <prefix>/share.
+DEFAULT_RECIPES = next(
+    (d for d in (REPO_ROOT / "policies", Path(sys.prefix) / "share" / "lerobot_muvla" / "policies") if d.is_dir()),
+    REPO_ROOT / "policies",
+)
 ABLATIONS_FILE = "ablations.json"
 
 
