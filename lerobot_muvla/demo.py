@@ -76,7 +76,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="outputs/demo")
     p.add_argument("--episodes", type=int, default=30, help="pinned val episodes per agent")
     p.add_argument("--demos", type=int, default=16, help="demonstration episodes to collect")
-    p.add_argument("--train-steps", type=int, default=200, help="lerobot-train steps of each stage")
+    p.add_argument(
+        "--train-steps",
+        type=int,
+        default=200,
+        help="lerobot-train steps of stage 2; stage 1 runs a fifth of them (its text targets cost ~5x a "
+        "BC sample), stage 3 half",
+    )
     args = p.parse_args(argv)
     from lerobot_muvla.agents import make_agent
     from lerobot_muvla.eval.metrics import aggregate
@@ -131,21 +137,26 @@ def main(argv: list[str] | None = None) -> int:
         out / "build_stages.log",
     )
 
-    print(f"[4/5] training MUVLA stages 1, 2, 3 with muvla-train ({args.train_steps} steps each)", flush=True)
+    steps = {1: max(args.train_steps // 5, 1), 2: args.train_steps, 3: max(args.train_steps // 2, 1)}
+    print(
+        f"[4/5] training MUVLA stages 1, 2, 3 with muvla-train ({steps[1]} / {steps[2]} / {steps[3]} steps)",
+        flush=True,
+    )
+    from lerobot_muvla.reproduce import write_recipes
+
+    recipes = out / "recipes"
+    write_recipes(REPO / "policies", recipes, steps)
     train = out / "train"
     shutil.rmtree(train, ignore_errors=True)  # a fresh demo, not a resumed one
-    steps = args.train_steps
     _run(
         [
             str(Path(py).parent / "muvla-train"),
             f"--data={stages}",
             f"--output-root={train}",
+            f"--recipes={recipes}",
             "--",
-            f"--steps={steps}",
             "--batch_size=16",
-            f"--save_freq={steps}",
             "--log_freq=50",
-            f"--policy.scheduler_warmup_steps={max(steps // 10, 1)}",
         ],
         out / "train.log",
     )
