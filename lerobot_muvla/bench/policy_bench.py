@@ -6,7 +6,9 @@ that decides: the pre-processor (online semantic map + egocentric map image, ins
 step_ms: the mean per env step with the action queue (a decision every n_action_steps steps, the
 map every step). train_samples_per_s: stage-2 ``policy.forward`` (BC + auxiliary D_t text loss on
 ``text_loss_fraction`` of the batch) + backward + AdamW, batch 32, synthetic tensors of the
-datasets' shapes (data loading excluded). Load average and threads are reported with the numbers:
+datasets' shapes (data loading excluded), with the frozen-encoder caches warm (the batch carries
+dataset indices seen before, as every epoch after the first does); train_samples_per_s_uncached
+without them (the first epoch, or feature_cache_mb=0). Load average and threads are reported with the numbers:
 the development machine is shared.
 """
 
@@ -125,20 +127,27 @@ def run_policy_benchmark(seconds: float = 3.0, batch_size: int = 32) -> dict:
         loss.backward()
         optimizer.step()
 
-    for _ in range(2):
-        train_step()
-    times = []
-    deadline = time.perf_counter() + seconds
-    while time.perf_counter() < deadline or len(times) < 4:
-        t = time.perf_counter()
-        train_step()
-        times.append(time.perf_counter() - t)
+    def timed(n_min: int) -> float:
+        for _ in range(2):
+            train_step()
+        times = []
+        deadline = time.perf_counter() + seconds
+        while time.perf_counter() < deadline or len(times) < n_min:
+            t = time.perf_counter()
+            train_step()
+            times.append(time.perf_counter() - t)
+        return batch_size / statistics.median(times)
+
+    uncached = timed(4)
+    batch["index"] = torch.arange(1000, 1000 + batch_size)  # frames the caches keep after step 1
+    cached = timed(4)
     counts = policy.model.parameter_counts()
     return {
         "infer_ms": round(infer_ms, 2),
         "step_ms": round(step_ms, 2),
         "n_action_steps": cfg.n_action_steps,
-        "train_samples_per_s": round(batch_size / statistics.median(times), 1),
+        "train_samples_per_s": round(cached, 1),
+        "train_samples_per_s_uncached": round(uncached, 1),
         "train_batch_size": batch_size,
         "text_loss_fraction": cfg.text_loss_fraction,
         "n_params": sum(counts.values()),
