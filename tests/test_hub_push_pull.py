@@ -90,7 +90,13 @@ def work(tmp_path_factory) -> Path:
 
 def _env(hub: LocalHub, home: Path) -> dict:
     """A fresh process talking only to the local hub, with empty caches under ``home``."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("HF_", "HUGGINGFACE_"))}
+    # TRANSFORMERS_OFFLINE too: huggingface_hub reads it as HF_HUB_OFFLINE, and loading MiniLM
+    # (agents/language.py) sets it in this process when the agent tests ran first.
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if not k.startswith(("HF_", "HUGGINGFACE_")) and k != "TRANSFORMERS_OFFLINE"
+    }
     env.update(
         HF_ENDPOINT=hub.url,
         HF_HUB_DISABLE_XET="1",  # the local hub has no Xet storage
