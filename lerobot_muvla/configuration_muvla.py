@@ -108,7 +108,7 @@ class MUVLAConfig(PreTrainedConfig):
     reward_weighting: str = "softplus"  # softplus (paper) / none / exp (ablations)
     reward_type: str = (
         "progress4"  # what the stage-3 dataset's next.reward holds: progress4 / instant / turning
-    )
+    )  # (checked against the dataset's meta/muvla.json; "instant" uses RTG_t = R_t, one step)
 
     # ---- training speed: outputs of the frozen encoders (E_obs always, E_map in stages 2-3) per
     # dataset frame (the batch's "index"), reused when a frame comes back; least recently used out
