@@ -184,9 +184,11 @@ def frontier_samples(
     return out
 
 
-class FrontierHeadPrior:
+class FrontierHeadPrior(FeedForwardPrior):
     """relevance(goal, objects) = head logit of "a goal view point within near_m of this frontier"
-    minus the logit of a frontier with no object near it (nats; 0 = an empty frontier, as scored)."""
+    minus the logit of a frontier with no object near it (nats; 0 = an empty frontier, as scored).
+    Only the fitting differs from FeedForwardPrior: heads hold the same (w, b, offset), so its
+    relevance() is reused."""
 
     def __init__(
         self,
@@ -206,12 +208,3 @@ class FrontierHeadPrior:
             self.heads[goal] = (w, b, empty)
         self._cache: dict[tuple[str, frozenset], float] = {}
 
-    def relevance(self, goal: str, categories: Iterable[str]) -> float:
-        cats = frozenset(c for c in categories if c != goal)
-        if not cats:
-            return 0.0
-        key = (goal, cats)
-        if key not in self._cache:
-            w, b, empty = self.heads[goal]
-            self._cache[key] = float(self.lm.embed([room_sentence(cats)])[0] @ w + b - empty)
-        return self._cache[key]
