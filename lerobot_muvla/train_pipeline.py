@@ -139,7 +139,6 @@ class Pipeline:
         self.ablations = load_ablations(args.recipes)
         if args.ablation not in self.ablations:
             raise ValueError(f"unknown ablation {args.ablation!r}; known: {sorted(self.ablations)}")
-        self.commands: list[list[str]] = []
 
     def run(self) -> Path:
         """Train the ablation's stages; returns the last stage's checkpoint."""
@@ -180,7 +179,6 @@ class Pipeline:
             cmd = self._fresh_command(ab, stage, previous, run_dir)
             print(f"{label}: training", flush=True)
         cmd += self.args.extra
-        self.commands.append(cmd)
         print("  " + shlex.join(cmd), flush=True)
         if self.args.dry_run:
             return ckpt
@@ -206,7 +204,7 @@ class Pipeline:
         dataset = self.args.data / ab.data.get(stage, f"stage{stage}")
         if not (dataset / "meta" / "info.json").is_file():
             raise FileNotFoundError(
-                f"{label_of(ab, stage)} needs the dataset {dataset} (meta/info.json missing): build it with "
+                f"[{ab.name}] stage {stage} needs the dataset {dataset} (meta/info.json missing): build it with "
                 "dataset_scripts/build_stages.py"
             )
         recipe["dataset.root"] = str(dataset)
@@ -217,10 +215,6 @@ class Pipeline:
             recipe.pop("policy.type", None)
             recipe["policy.path"] = str(previous)
         return [_lerobot_train(), *(flag(k, v) for k, v in recipe.items())]
-
-
-def label_of(ab: Ablation, stage: int) -> str:
-    return f"[{ab.name}] stage {stage}"
 
 
 def _lerobot_train() -> str:
