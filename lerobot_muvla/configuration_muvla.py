@@ -7,6 +7,7 @@ The module name is load-bearing: LeRobot's factory derives ``modeling_muvla.MUVL
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, NormalizationMode, PolicyFeature, PreTrainedConfig
@@ -44,6 +45,11 @@ class MUVLAConfig(PreTrainedConfig):
     n_action_steps: int = (
         4  # actions executed from each predicted chunk before deciding again (<= chunk_size)
     )
+    # Action choice at inference. 0: greedy (argmax), deterministic. > 0: move/turn actions drawn
+    # from softmax(logits / T) (torch's RNG: lerobot-eval's --seed), so a policy pressed against a
+    # wall, seeing the same frame again, does not repeat the same blocked action forever; STOP ends
+    # an episode for good and is taken only where it is the most likely action.
+    action_temperature: float = 0.0
 
     # ---- inputs
     image_size: int = 128  # RGB frames are resized to this square size if the dataset/env differs
@@ -160,6 +166,11 @@ class MUVLAConfig(PreTrainedConfig):
         if not 1 <= self.n_action_steps <= self.chunk_size:
             raise ValueError(
                 f"n_action_steps ({self.n_action_steps}) must lie in [1, chunk_size={self.chunk_size}]"
+            )
+        if not (math.isfinite(self.action_temperature) and self.action_temperature >= 0):
+            raise ValueError(
+                f"--policy.action_temperature must be a finite number >= 0 (0: greedy), "
+                f"got {self.action_temperature}"
             )
         if self.feature_cache_mb < 0:
             raise ValueError(f"feature_cache_mb must be >= 0, got {self.feature_cache_mb}")

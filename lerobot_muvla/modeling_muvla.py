@@ -436,7 +436,7 @@ class MUVLAPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:
-        """(B, chunk_size, 1) float action ids, greedy. With a history batch (B, n+1, 3, H, W) it
+        """(B, chunk_size, 1) float action ids (greedy unless action_temperature > 0). With a history batch (B, n+1, 3, H, W) it
         uses that history; otherwise the current frame and the policy's own history."""
         self.eval()
         if batch[RGB_KEY].ndim == 5:
@@ -445,7 +445,7 @@ class MUVLAPolicy(PreTrainedPolicy):
             if not self._frames:
                 self._push_frame(batch)
             inputs = self._inference_inputs(batch)
-        return self.model.generate_actions(**inputs).float().unsqueeze(-1)
+        return self.model.generate_actions(**inputs, temperature=self.config.action_temperature).float().unsqueeze(-1)
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor]) -> Tensor:
@@ -453,7 +453,9 @@ class MUVLAPolicy(PreTrainedPolicy):
         self.eval()
         self._push_frame(batch)
         if not self._action_queue:
-            chunk = self.model.generate_actions(**self._inference_inputs(batch))  # (B, K)
+            chunk = self.model.generate_actions(  # (B, K)
+                **self._inference_inputs(batch), temperature=self.config.action_temperature
+            )
             for i in range(self.config.n_action_steps):
                 self._action_queue.append(chunk[:, i])
         return self._action_queue.popleft().float().unsqueeze(-1)

@@ -389,3 +389,39 @@ def test_plain_and_speculative_greedy_decoding_agree():
     plain, plain_logits = net.generate_actions(**batch, return_logits=True, speculate=False)
     assert torch.equal(fast, actions) and torch.equal(plain, actions)
     assert torch.allclose(fast_logits, plain_logits, atol=1e-5)
+
+
+def test_choose_actions_greedy_and_sampled():
+    from lerobot_muvla.model.network import choose_actions
+
+    logits = torch.tensor([[3.0, 1.0, 0.0, -1.0], [0.5, 1.0, 1.0, 0.0]])
+    assert choose_actions(logits).tolist() == [0, 1]
+    torch.manual_seed(0)
+    draws = choose_actions(logits[None].expand(20000, 2, 4), temperature=1.0)
+    assert (draws[:, 0] == 0).all()  # STOP is the argmax: kept
+    assert not (draws[:, 1] == 0).any()  # STOP is not: never drawn
+    freq = torch.bincount(draws[:, 1], minlength=4)[1:].float() / len(draws)
+    assert torch.allclose(freq, logits[1, 1:].softmax(-1), atol=0.015)
+    hot = torch.bincount(choose_actions(logits[1].expand(20000, 4), temperature=0.25), minlength=4)
+    assert hot[3] < 0.5 * torch.bincount(draws[:, 1], minlength=4)[3]  # lower temperature: sharper
+
+
+def test_sampled_speculative_decoding_draws_from_the_sequential_distribution():
+    net = tiny_network(seed=1)
+    with torch.no_grad():  # make the chunk's distribution peaked and dependent on earlier actions
+        net.action_head.out.weight.mul_(10.0)
+        net.action_head.embed.weight.mul_(5.0)
+    net.eval()
+    one = random_batch(net.cfg, 2, seed=3)
+    n = 3000
+    batch = {k: v[1:2].expand(n, *v.shape[1:]) for k, v in one.items()}
+    chunks = {}
+    for speculate in (True, False):
+        torch.manual_seed(7)
+        chunks[speculate] = net.generate_actions(**batch, temperature=1.0, speculate=speculate)
+    joint = {
+        s: torch.bincount(c[:, 0] * 64 + c[:, 1] * 16 + c[:, 2] * 4 + c[:, 3], minlength=256).float() / n
+        for s, c in chunks.items()
+    }
+    assert (joint[False] > 0.02).sum() >= 3  # a spread-out distribution, not one chunk
+    assert (joint[True] - joint[False]).abs().max() < 0.04

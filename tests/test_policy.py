@@ -373,3 +373,38 @@ def test_muvla_eval_checkpoint_errors_name_the_path(tmp_path, capsys):
     assert "no policy checkpoint at" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["--checkpoint", str(tmp_path), "--agent", "random"])  # one or the other
+
+
+def test_policy_overrides_like_lerobot_eval(capsys):
+    from lerobot_muvla.eval.cli import main, split_policy_overrides
+    from lerobot_muvla.eval.policy_agent import apply_overrides
+
+    rest, over = split_policy_overrides(
+        ["--split", "val", "--policy.action_temperature=0.7", "--policy.use_map", "false"]
+    )
+    assert rest == ["--split", "val"] and over == {"action_temperature": "0.7", "use_map": "false"}
+    cfg = tiny_config()
+    apply_overrides(cfg, {"action_temperature": "0.7", "n_action_steps": "2", "use_map": "false"})
+    assert (cfg.action_temperature, cfg.n_action_steps, cfg.use_map) == (0.7, 2, False)
+    with pytest.raises(ValueError, match="no field 'temprature'"):
+        apply_overrides(cfg, {"temprature": "1"})
+    with pytest.raises(ValueError, match=r"--policy.n_action_steps='two': expected a int"):
+        apply_overrides(cfg, {"n_action_steps": "two"})
+    with pytest.raises(ValueError, match="action_temperature must be a finite number >= 0"):
+        apply_overrides(cfg, {"action_temperature": "-1"})
+    with pytest.raises(SystemExit):
+        main(["--agent", "fbe", "--policy.action_temperature=1"])  # overrides need a checkpoint
+    assert "needs --checkpoint" in capsys.readouterr().err
+
+
+def test_sampling_policy_still_stops_greedily_and_moves_vary():
+    policy = tiny_policy(seed=0, action_temperature=1.0)
+    policy.eval()
+    batch = train_batch(2)
+    obs = inference_obs(batch, 3)
+    torch.manual_seed(0)
+    chunks = torch.cat([policy.predict_action_chunk(obs).squeeze(-1) for _ in range(20)])
+    greedy = tiny_policy(seed=0).predict_action_chunk(obs).squeeze(-1)
+    assert len(set(map(tuple, chunks.tolist()))) > 1  # the same frame, different chunks
+    first_stop = greedy[:, 0] == 0
+    assert torch.equal(chunks.view(20, 2, 4)[:, :, 0][:, first_stop], torch.zeros(20, int(first_stop.sum())))

@@ -32,16 +32,45 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--episode-file", default=None, help="an explicit episode file instead of the split's")
     p.add_argument("--episodes", type=int, default=None, help="first N episodes of the file (default: all)")
-    p.add_argument("--seed", type=int, default=0, help="agent seed (agents are deterministic given it)")
+    p.add_argument("--seed", type=int, default=0, help="agent seed (agents, and a sampling policy, are deterministic given it)")
     p.add_argument("--width", type=int, default=128)
     p.add_argument("--height", type=int, default=128)
     p.add_argument("--out", default=None, help="directory for episodes.jsonl and summary.json")
     p.add_argument("--json", action="store_true", help="print only the summary JSON on stdout")
+    p.epilog = (
+        "With --checkpoint, --policy.KEY=VALUE sets a field of the checkpoint's config as in "
+        "lerobot-eval, e.g. --policy.action_temperature=1.0 (MUVLA: sample moves, greedy STOP)."
+    )
     return p
 
 
+def split_policy_overrides(argv: list[str]) -> tuple[list[str], dict[str, str]]:
+    """(the other arguments, {KEY: VALUE} of every --policy.KEY=VALUE / --policy.KEY VALUE)."""
+    rest, overrides, i = [], {}, 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg.startswith("--policy."):
+            key, eq, value = arg[len("--policy.") :].partition("=")
+            if not eq:
+                if i + 1 >= len(argv):
+                    raise ValueError(f"{arg} needs a value")
+                value, i = argv[i + 1], i + 1
+            overrides[key] = value
+        else:
+            rest.append(arg)
+        i += 1
+    return rest, overrides
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    try:
+        argv, overrides = split_policy_overrides(sys.argv[1:] if argv is None else list(argv))
+    except ValueError as e:
+        parser.error(str(e))
+    args = parser.parse_args(argv)
+    if overrides and args.checkpoint is None:
+        parser.error(f"--policy.{next(iter(overrides))} needs --checkpoint")
     from lerobot_muvla.agents import make_agent
     from lerobot_muvla.eval.run import evaluate, write_rows
 
@@ -59,8 +88,8 @@ def main(argv: list[str] | None = None) -> int:
         from lerobot_muvla.eval.policy_agent import PolicyAgent
 
         try:
-            agent = PolicyAgent(args.checkpoint, device=args.device)
-        except FileNotFoundError as e:
+            agent = PolicyAgent(args.checkpoint, device=args.device, overrides=overrides, seed=args.seed)
+        except (FileNotFoundError, ValueError) as e:
             print(f"muvla-eval: {e}", file=sys.stderr)
             return 2
         name = agent.name

@@ -25,11 +25,47 @@ def resolve_checkpoint(path: str | Path) -> Path:
     )
 
 
-class PolicyAgent:
-    """Agent protocol (reset(sim), act(obs) -> action id) over a PreTrainedPolicy checkpoint."""
+def apply_overrides(config, overrides: dict[str, str]) -> None:
+    """Set config fields from ``--policy.KEY=VALUE`` strings (as lerobot-eval does), typed like the
+    field's current value; an unknown key or a value of the wrong type is an error naming it."""
+    for key, text in overrides.items():
+        if not hasattr(config, key):
+            raise ValueError(f"--policy.{key}: {type(config).__name__} has no field {key!r}")
+        current = getattr(config, key)
+        try:
+            if isinstance(current, bool):
+                if text.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError(text)
+                value = text.lower() in ("true", "1")
+            elif isinstance(current, (int, float)):
+                value = type(current)(float(text) if isinstance(current, float) else int(text))
+            elif current is None and text.lower() in ("none", "null"):
+                value = None
+            else:
+                value = text
+        except ValueError:
+            raise ValueError(
+                f"--policy.{key}={text!r}: expected a {type(current).__name__} like {current!r}"
+            ) from None
+        setattr(config, key, value)
+    if overrides and hasattr(config, "__post_init__"):
+        config.__post_init__()  # the config's own checks on the new values
 
-    def __init__(self, checkpoint: str | Path, device: str = "cpu"):
+
+class PolicyAgent:
+    """Agent protocol (reset(sim), act(obs) -> action id) over a PreTrainedPolicy checkpoint.
+    ``seed`` seeds torch once, so a sampling policy (MUVLA's action_temperature > 0) plays the same
+    episodes the same way."""
+
+    def __init__(
+        self,
+        checkpoint: str | Path,
+        device: str = "cpu",
+        overrides: dict[str, str] | None = None,
+        seed: int = 0,
+    ):
         self.path = resolve_checkpoint(checkpoint)  # fail fast, before the slow imports
+        import torch
         from lerobot.configs import PreTrainedConfig
         from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
@@ -37,6 +73,8 @@ class PolicyAgent:
 
         config = PreTrainedConfig.from_pretrained(self.path)
         config.device = device
+        apply_overrides(config, overrides or {})
+        torch.manual_seed(seed)
         self.policy = get_policy_class(config.type).from_pretrained(self.path, config=config)
         self.policy.eval()
         self.preprocessor, self.postprocessor = make_pre_post_processors(

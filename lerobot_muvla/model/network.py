@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from lerobot_muvla.constants import NUM_ACTIONS
+from lerobot_muvla.constants import ACTION_STOP, NUM_ACTIONS
 from lerobot_muvla.model.backbone import build_llm, decoder_forward, embed_tokens, llm_hidden_size, lm_logits
 from lerobot_muvla.model.fusion import MapObservationFusion
 from lerobot_muvla.model.heads import ActionHead, RewardHead
@@ -157,6 +157,20 @@ def _check_images(name: str, x: torch.Tensor, shape: tuple) -> torch.Tensor:
         want = "(" + ", ".join("B" if s is None else str(s) for s in shape) + ")"
         raise ValueError(f"{name}: expected shape {want}, got {tuple(x.shape)}")
     return x
+
+
+def choose_actions(logits: torch.Tensor, temperature: float = 0.0, stop_id: int = ACTION_STOP) -> torch.Tensor:
+    """Action ids from logits (..., A). ``temperature`` 0: argmax. > 0: the movement actions are
+    drawn from softmax(logits / temperature) over them (torch's global RNG), which lets a policy
+    that sees the same frame again (pressed against a wall) act differently; STOP, which ends an
+    episode for good, is chosen only where it is the argmax."""
+    greedy = logits.argmax(-1)
+    if temperature <= 0:
+        return greedy
+    moves = torch.cat([logits[..., :stop_id], logits[..., stop_id + 1 :]], dim=-1) / temperature
+    drawn = torch.multinomial(moves.softmax(-1).reshape(-1, moves.shape[-1]), 1).view(greedy.shape)
+    drawn = drawn + (drawn >= stop_id).long()  # back to ids with STOP in its place
+    return torch.where(greedy == stop_id, greedy, drawn)
 
 
 class MUVLANetwork(nn.Module):
@@ -470,15 +484,19 @@ class MUVLANetwork(nn.Module):
         instruction_mask: torch.Tensor | None = None,
         return_logits: bool = False,
         speculate: bool = True,
+        temperature: float = 0.0,
     ):
-        """Greedy decoding of the next chunk: (B, K) long [, logits (B, K, A)].
+        """Decoding of the next chunk: (B, K) long [, logits (B, K, A)]; greedy unless
+        ``temperature`` > 0 (see choose_actions).
 
         Exact greedy, with fewer LLM calls than one per step: after the prefix call gives a_0, each
         call feeds the last decided action followed by guesses that it repeats (navigation chunks
         mostly do: "forward, forward, forward"), reads every position's logits, and keeps the steps
         whose guessed inputs turned out right; the KV cache is cropped back before the next call.
         A chunk that repeats one action costs 2 LLM calls, the worst case K, as plain decoding
-        (``speculate=False``: one step per call). Both give the same actions.
+        (``speculate=False``: one step per call). Both give the same actions. With sampling the
+        same holds in distribution: a position's draw is kept only if every guessed input before it
+        equals the action drawn there, so it was drawn from the right conditional.
         """
         head, k = self.action_head, self.cfg.chunk_size
         seq = self._decision_prefix(
@@ -491,7 +509,7 @@ class MUVLANetwork(nn.Module):
         first = head(hidden[:, -1])
         logits = first.new_empty(b, k, first.shape[-1])
         actions = torch.empty(b, k, dtype=torch.long, device=first.device)
-        logits[:, 0], actions[:, 0] = first, first.argmax(-1)
+        logits[:, 0], actions[:, 0] = first, choose_actions(first, temperature)
         done = 1  # a_0 .. a_{done-1} are decided for every sample
         while done < k:
             n_new = k - done if speculate else 1
@@ -504,7 +522,7 @@ class MUVLANetwork(nn.Module):
                 self.llm, head.embed(inputs), mask, positions, cache, use_cache=True
             )
             step_logits = head(hidden)  # position j predicts a_{done+j}, if the guesses before it held
-            predicted = step_logits.argmax(-1)
+            predicted = choose_actions(step_logits, temperature)
             accepted = 1
             while accepted < n_new and bool((predicted[:, accepted - 1] == inputs[:, accepted]).all()):
                 accepted += 1
