@@ -1,6 +1,7 @@
 """End to end through LeRobot's own CLIs: lerobot-train (stage 2) on the fixture dataset, then
 lerobot-eval and muvla-eval --checkpoint on the checkpoint, each in a fresh process (so the muvla
-processor steps are rebuilt from policy_preprocessor.json by plugin discovery)."""
+processor steps are rebuilt from policy_preprocessor.json by plugin discovery); and lerobot-train
+data-parallel over two processes (torchrun, gloo on the CPU: the path multi-GPU training takes)."""
 
 from __future__ import annotations
 
@@ -70,11 +71,13 @@ def checkpoint(tmp_path_factory) -> Path:
     return ckpt
 
 
-def test_lerobot_eval_runs_the_trained_checkpoint(checkpoint, tmp_path):
+@pytest.mark.parametrize("temperature", ["0.0", "1.0"])
+def test_lerobot_eval_runs_the_trained_checkpoint(checkpoint, tmp_path, temperature):
     _run(
         [
             str(BIN / "lerobot-eval"),
             f"--policy.path={checkpoint}",
+            f"--policy.action_temperature={temperature}",
             "--env.type=objectnav",
             "--env.episode_length=6",
             "--eval.n_episodes=1",
@@ -99,8 +102,42 @@ def test_muvla_eval_checkpoint_reports_sr_spl(checkpoint):
             "--episodes",
             "1",
             "--json",
+            "--policy.action_temperature=1.0",
         ]
     )
     summary = json.loads(res.stdout.strip().splitlines()[-1])
     assert summary["agent"] == "policy:muvla" and summary["n_episodes"] == 1
     assert 0.0 <= summary["success"] <= 1.0 and 0.0 <= summary["spl"] <= 1.0
+
+
+def test_lerobot_train_data_parallel_over_two_processes(tmp_path):
+    """DDP wraps the policy (find_unused_parameters, as LeRobot sets it): the frozen parts, the
+    optional text loss and the frozen-feature caches must all work under it."""
+    stage2 = build_fixture(tmp_path / "data", stages=("stage2",))["stage2"]
+    out = tmp_path / "train"
+    res = _run(
+        [
+            str(BIN / "torchrun"),
+            "--standalone",
+            "--nproc_per_node=2",
+            "-m",
+            "lerobot.scripts.lerobot_train",
+            "--policy.type=muvla",
+            "--dataset.repo_id=local/stage2",
+            f"--dataset.root={stage2}",
+            "--policy.push_to_hub=false",
+            "--policy.device=cpu",
+            *SMALL,
+            "--steps=3",
+            "--batch_size=4",
+            "--num_workers=0",
+            "--log_freq=1",
+            "--save_freq=3",
+            f"--output_dir={out}",
+        ]
+    )
+    log = res.stdout + res.stderr
+    assert "Effective batch size: 4 x 2 = 8" in log, log[-2000:]
+    assert re.search(r"step:3 smpl:24 .*action_accuracy", log), log[-2000:]
+    cfg = json.loads((out / "checkpoints" / "last" / "pretrained_model" / "config.json").read_text())
+    assert cfg["type"] == "muvla"
