@@ -25,6 +25,9 @@ SEMANTIC_KEY = "observation.semantic"
 DESCRIPTION_IDS_KEY = "observation.text.description_ids"
 COT_IDS_KEY = "observation.text.cot_ids"
 REWARD_KEY = "next.reward"
+# Stage 2: True on a stop clip's first frames, which are there only as the history of the next ones
+# (their own samples have padded history, like an episode start): no action loss on them.
+HISTORY_ONLY_KEY = "augment.history_only"
 
 
 @PreTrainedConfig.register_subclass("muvla")

@@ -9,6 +9,7 @@ Batches (after processor_muvla's pre-processor), with history from ``observation
     observation.text.description_ids (B, 4, L_d) long           D_t at t is [:, -1], mask ids != 0
     observation.text.cot_ids     (B, 4, L_c) long               stage 1: the CoT at t is [:, -1]
     action                       (B, 4) float ids (+ action_is_pad (B, 4))
+    augment.history_only         (B, 1) bool                    stage 2: a stop clip's history frame, no action loss
     next.reward                  (B, K) float (+ next.reward_is_pad)  stage 3: R_t..R_{t+K-1}
 
 Stage objectives (``forward``): stage 1 the next-token loss on D_t and the CoT from the map alone;
@@ -37,6 +38,7 @@ from torch import Tensor
 from lerobot_muvla.configuration_muvla import (
     COT_IDS_KEY,
     DESCRIPTION_IDS_KEY,
+    HISTORY_ONLY_KEY,
     MAP_KEY,
     REWARD_KEY,
     RGB_KEY,
@@ -238,10 +240,16 @@ class MUVLAPolicy(PreTrainedPolicy):
 
     @staticmethod
     def _action_targets(batch: dict) -> tuple[Tensor, Tensor | None]:
+        """(B, K) action ids and their pad mask; a history-only frame's whole chunk counts as padding."""
         actions = batch[ACTION]
         if actions.ndim == 3:
             actions = actions.squeeze(-1)
-        return actions.round().long(), batch.get(f"{ACTION}_is_pad")
+        pad = batch.get(f"{ACTION}_is_pad")
+        history_only = batch.get(HISTORY_ONLY_KEY)
+        if history_only is not None:
+            skip = history_only.reshape(actions.shape[0], -1)[:, -1:].bool()  # (B, 1)
+            pad = skip.expand_as(actions) if pad is None else pad.bool() | skip
+        return actions.round().long(), pad
 
     # ------------------------------------------------------------------ training
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:

@@ -78,6 +78,11 @@ def test_stop_augmentation_reaches_the_target():
     assert plan.copies == 12 and plan.reachable
     assert plan.frames_after == 78 + 48 and plan.stop_frames_after == 13
     assert plan.share_after >= 0.10 and (1 + 11) / (78 + 44) < 0.10  # 11 copies would fall short
+    # 7-frame clips: 3 history-only frames each, 4 trained; the share counts trained frames
+    seven = plan_stop_augmentation([18, 30, 30], [True, False, False], [True, False, False], 0.10, 7)
+    assert seven.copies == 12 and seven.frames_after == 78 + 84 and seven.trained_frames_after == 78 + 48
+    assert seven.history_only_frames == 36 and seven.share_after == 13 / 126
+    assert seven.to_dict()["history_only_frames"] == 36
     none = plan_stop_augmentation([10], [True], [True], 0.05)
     assert none.copies == 0  # 1/10 already above 5 %
     cap = plan_stop_augmentation([50], [True], [True], 0.30, clip_frames=4, max_copies=7)

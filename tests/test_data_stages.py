@@ -70,7 +70,8 @@ def test_delta_indices_shapes_and_pad_masks(fx):
 
 def test_no_padded_history_sample_of_a_stop_clip_reaches_its_stop(fx):
     """Stop clips start LeRobot episodes: their first samples have padded history. None of those may
-    see the clip's STOP in its action chunk, or the policy learns to stop 4 steps into every episode."""
+    see the clip's STOP in its action chunk, or the policy learns to stop 4 steps into every episode;
+    and they are marked history-only (no action loss), the 4 samples whose chunk reaches the STOP not."""
     ds = _dataset(fx["stage2"], delta_timestamps=_deltas(_dataset(fx["stage2"]), extra=()))
     eps = _episodes(fx["stage2"])
     clips = eps[eps["muvla/augmented"] & (eps["length"] == 7)]
@@ -79,9 +80,14 @@ def test_no_padded_history_sample_of_a_stop_clip_reaches_its_stop(fx):
         for i in range(int(start), int(end)):
             item = ds[i]
             chunk = item["action"][~item["action_is_pad"]]
-            if item[f"{F.RGB}_is_pad"].any():
+            padded = bool(item[f"{F.RGB}_is_pad"].any())
+            if padded:
                 assert not (chunk == 0).any(), f"frame {i}: padded history, STOP in its chunk"
+            assert bool(item[F.HISTORY_ONLY]) == padded, f"frame {i}: history-only flag"
         assert (ds[int(end) - 1]["action"][0] == 0).item()
+    real = eps[~eps["muvla/augmented"]]
+    for start, end in zip(real["dataset_from_index"], real["dataset_to_index"], strict=True):
+        assert not any(bool(ds[i][F.HISTORY_ONLY]) for i in range(int(start), int(end)))
 
 
 def test_text_reaches_the_policy_through_lerobot_train_preprocessor(fx):
@@ -180,7 +186,9 @@ def test_stage_contents(fx):
         assert bool(g[F.DONE].iloc[-1]) and not g[F.DONE].iloc[:-1].any()
     # stage 2: stop augmentation to >= 10 % with clips that point at their source episode
     f2, e2 = _frames(fx["stage2"]), _episodes(fx["stage2"])
-    assert (f2[F.ACTION] == 0).mean() >= 0.10 > (f3[F.ACTION] == 0).mean()
+    trained = ~f2[F.HISTORY_ONLY].astype(bool)  # the share counts the frames with an action loss
+    assert (f2[trained][F.ACTION] == 0).mean() >= 0.10 > (f3[F.ACTION] == 0).mean()
+    assert (~trained).sum() > 0 and F.HISTORY_ONLY not in f3.columns
     clips = e2[e2["muvla/augmented"]]
     assert len(clips) > 0 and (clips["length"] <= 7).all()
     src = e2.set_index("episode_index").loc[clips["muvla/source_episode"]]

@@ -408,3 +408,20 @@ def test_sampling_policy_still_stops_greedily_and_moves_vary():
     assert len(set(map(tuple, chunks.tolist()))) > 1  # the same frame, different chunks
     first_stop = greedy[:, 0] == 0
     assert torch.equal(chunks.view(20, 2, 4)[:, :, 0][:, first_stop], torch.zeros(20, int(first_stop.sum())))
+
+
+def test_history_only_frames_get_no_action_loss():
+    """A stop clip's leading frames (augment.history_only) train nothing: the loss equals the loss
+    with their whole chunk padded, and changing their actions changes nothing."""
+    from lerobot_muvla.configuration_muvla import HISTORY_ONLY_KEY
+
+    policy = tiny_policy(seed=0, text_loss_weight=0.0)
+    batch = train_batch(4)
+    flags = torch.tensor([[False], [True], [False], [False]])
+    padded = dict(batch, action_is_pad=batch["action_is_pad"] | flags)
+    marked = dict(batch, **{HISTORY_ONLY_KEY: flags})
+    other = dict(marked, action=batch["action"].clone())
+    other["action"][1] = (other["action"][1] + 1) % 4
+    losses = [policy.forward(b)[0] for b in (padded, marked, other)]
+    assert torch.allclose(losses[0], losses[1]) and torch.allclose(losses[1], losses[2])
+    assert not torch.allclose(losses[1], policy.forward(batch)[0])

@@ -37,7 +37,8 @@ def card_markdown(summary: dict, build: dict, violations: list) -> str:
         "",
         f"- **Episodes:** {summary['episodes']} ({summary['augmented_episodes']} stop-augmentation clips)",
         f"- **Frames:** {summary['frames']}, at {build.get('fps', F.FPS)} fps",
-        f"- **STOP share:** {summary['stop_share']:.3f}",
+        f"- **STOP share:** {summary['stop_share']:.3f} of the frames with an action loss "
+        f"({summary.get('history_only_frames', 0)} `augment.history_only` frames are only history)",
         f"- **Validation:** {'OK' if not violations else f'{len(violations)} violation(s), see check.py'}",
         f"- **Built with:** `{build.get('command', 'unknown')}`",
     ]

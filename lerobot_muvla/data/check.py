@@ -150,6 +150,15 @@ def _episode_checks(ep: int, rows: np.ndarray, data: dict, meta: dict, build: di
     if F.DONE in data and not bool(data[F.DONE][rows][-1]):
         out.append(Violation(ep, F.DONE, "last frame is not done"))
     augmented = bool(meta.get("muvla/augmented", False))
+    if F.HISTORY_ONLY in data:
+        h = np.asarray(data[F.HISTORY_ONLY][rows]).reshape(-1).astype(bool)
+        n_h = int(h.sum())
+        if n_h and not augmented:
+            out.append(Violation(ep, F.HISTORY_ONLY, f"{n_h} history-only frame(s) in a real episode"))
+        elif n_h and (n_h == len(h) or not h[:n_h].all()):
+            out.append(
+                Violation(ep, F.HISTORY_ONLY, "history-only frames must be the clip's first frames, not all")
+            )
     reward_cols = [F.REWARD, *F.REWARD_COLUMNS.values()]
     if not augmented:
         for key in (k for k in reward_cols if k in data):
@@ -244,9 +253,13 @@ def check_dataset(root: str | Path, tokenizer=None) -> tuple[list[Violation], di
 
 def summarize(data: dict, episodes, features: dict, stage: str, build: dict, info: dict) -> dict:
     a = data[F.ACTION]
-    a_int = np.where(np.isfinite(a), np.round(a), -1).astype(np.int64)
+    a_int = np.where(np.isfinite(a), np.round(a), -1).astype(np.int64).reshape(-1)
     hist = Counter(a_int.tolist())
     n = len(a)
+    trained = np.ones(n, bool)  # frames with an action loss: history-only clip frames have none
+    if F.HISTORY_ONLY in data:
+        trained = ~np.asarray(data[F.HISTORY_ONLY]).reshape(-1).astype(bool)
+    n_trained = int(trained.sum())
     per_source: dict[str, dict] = {}
     n_aug = 0
     if episodes is not None and "muvla/source" in episodes:
@@ -268,7 +281,8 @@ def summarize(data: dict, episodes, features: dict, stage: str, build: dict, inf
             (ACTION_NAMES[k] if 0 <= k < NUM_ACTIONS else f"invalid({k})"): int(v)
             for k, v in sorted(hist.items())
         },
-        "stop_share": round(hist.get(0, 0) / max(n, 1), 4),
+        "history_only_frames": int(n - n_trained),
+        "stop_share": round(int((a_int[trained] == 0).sum()) / max(n_trained, 1), 4),
         "per_source": per_source,
         "success": round(
             sum(s["success"] * s["episodes"] for s in per_source.values())
@@ -285,7 +299,8 @@ def summarize(data: dict, episodes, features: dict, stage: str, build: dict, inf
 def format_report(summary: dict, violations: list[Violation]) -> str:
     lines = [
         f"{summary['stage']}: {summary['episodes']} episodes ({summary['augmented_episodes']} stop-augmentation "
-        f"clips), {summary['frames']} frames, stop share {summary['stop_share']:.3f}",
+        f"clips), {summary['frames']} frames ({summary['history_only_frames']} history-only), "
+        f"stop share {summary['stop_share']:.3f} of the trained frames",
         "actions: " + ", ".join(f"{k} {v}" for k, v in summary["action_histogram"].items()),
         f"{'source agent':<24} {'episodes':>8} {'frames':>8} {'success':>8} {'spl':>6}",
     ]

@@ -35,6 +35,7 @@ REWARD_COLUMNS = {
     "instant": "reward.instant",
     "turning": "reward.turning",
 }
+HISTORY_ONLY = "augment.history_only"  # stage 2, bool: a stop clip's frame kept only as history
 RTG = "reward.rtg"  # reference RTG of next.reward (K and gamma in meta/info.json "muvla")
 
 # Per-episode metadata: extra columns of LeRobot's own meta/episodes table (kept by aggregation).
@@ -114,6 +115,8 @@ def stage_features(
         return feats
     feats[DESCRIPTION_IDS] = ids_feature(description_len)
     feats[DESCRIPTION_TEXT] = string_feature()
+    if stage == "stage2":
+        feats[HISTORY_ONLY] = scalar("bool")
     if stage == "stage3":
         feats[REWARD] = scalar()
         feats[DISTANCE] = scalar()

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_muvla.data import features as F
-from lerobot_muvla.data.augment import StopAugmentation, plan_stop_augmentation
+from lerobot_muvla.data.augment import StopAugmentation, history_only_frames, plan_stop_augmentation
 from lerobot_muvla.data.collect import CONFIG_FILE, IDENTITY_FIELDS
 from lerobot_muvla.data.rewards import HORIZON, REWARD_TYPES, episode_rewards, rtg
 from lerobot_muvla.data.text import pad_ids, rounded_length, shipped_tokenizer, token_lists
@@ -186,6 +186,13 @@ def stage3_columns(traj: Trajectory, texts: Texts, cfg: BuildConfig) -> dict:
     return cols
 
 
+def with_history_only(cols: dict, leading: int) -> dict:
+    """cols plus augment.history_only: True on the first ``leading`` frames (see data/augment.py)."""
+    flags = np.zeros(len(cols[F.ACTION]), bool)
+    flags[:leading] = True
+    return {**cols, F.HISTORY_ONLY: flags}
+
+
 def clip_columns(cols: dict, frames: int) -> dict:
     """The last ``frames`` frames of an episode's columns (next.done stays on the last one)."""
     return {k: v[-frames:] for k, v in cols.items()}
@@ -292,7 +299,7 @@ def _update_build_info(root: Path, extra: dict) -> None:
 def _stage_episodes(stage, index, ids, texts, cfg, stop):
     columns = {
         "stage1": lambda tr: stage1_columns(tr, texts, cfg),
-        "stage2": lambda tr: base_columns(tr, texts),
+        "stage2": lambda tr: with_history_only(base_columns(tr, texts), 0),
         "stage3": lambda tr: stage3_columns(tr, texts, cfg),
     }[stage]
     position: dict[int, int] = {}
@@ -306,7 +313,10 @@ def _stage_episodes(stage, index, ids, texts, cfg, stop):
         if not index.metas[i]["success"]:
             continue
         traj = load_trajectory(index.files[i])
-        clip = clip_columns(columns(traj), min(stop.clip_frames, len(traj)))
+        clip_len = min(stop.clip_frames, len(traj))
+        clip = clip_columns(columns(traj), clip_len)
+        if stage == "stage2":
+            clip = with_history_only(clip, history_only_frames(clip_len))
         for _ in range(stop.copies):
             yield EpisodeFrames(clip, traj.meta["task"], episode_row(traj.meta, True, position[i]))
 
