@@ -20,12 +20,22 @@ def test_muvla_eval_json_and_rows(tmp_path, capsys):
     rows = [json.loads(line) for line in (tmp_path / "episodes.jsonl").read_text().splitlines()]
     assert len(rows) == 3 and all(r["success"] == 1.0 for r in rows)
     assert json.loads((tmp_path / "summary.json").read_text()) == summary
+    assert (
+        eval_main(
+            ["--agent", "oracle", "--first", "498", "--episodes", "5", "--json", "--out", str(tmp_path)]
+        )
+        == 0
+    )
+    ids = [json.loads(line)["episode_id"] for line in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    assert ids == ["val_100049_8", "val_100049_9"]  # the last two of the 500
 
 
 def test_muvla_eval_bad_input_is_a_clear_error(tmp_path, capsys):
     assert eval_main(["--agent", "oracle", "--episode-file", str(tmp_path / "missing.json.gz")]) == 2
     assert "missing.json.gz" in capsys.readouterr().err
     assert eval_main(["--agent", "oracle", "--episodes", "0"]) == 2
+    assert eval_main(["--agent", "oracle", "--first", "500"]) == 2
+    assert "--first must lie in [0, 499], got 500" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         eval_main(["--agent", "walker"])
 

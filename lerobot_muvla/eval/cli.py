@@ -31,8 +31,20 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"split whose pinned episode file to play: {', '.join(EVAL_SPLITS)} (default: val)",
     )
     p.add_argument("--episode-file", default=None, help="an explicit episode file instead of the split's")
-    p.add_argument("--episodes", type=int, default=None, help="first N episodes of the file (default: all)")
-    p.add_argument("--seed", type=int, default=0, help="agent seed (agents, and a sampling policy, are deterministic given it)")
+    p.add_argument("--episodes", type=int, default=None, help="N episodes of the file (default: all)")
+    p.add_argument(
+        "--first",
+        type=int,
+        default=0,
+        help="index of the first episode to play (default 0), e.g. a held-out "
+        "slice for choosing decoding settings before the reported run",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="agent seed (agents, and a sampling policy, are deterministic given it)",
+    )
     p.add_argument("--width", type=int, default=128)
     p.add_argument("--height", type=int, default=128)
     p.add_argument("--out", default=None, help="directory for episodes.jsonl and summary.json")
@@ -79,6 +91,10 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ValueError) as e:
         print(f"muvla-eval: {e}", file=sys.stderr)
         return 2
+    if not 0 <= args.first < len(episodes):
+        print(f"muvla-eval: --first must lie in [0, {len(episodes) - 1}], got {args.first}", file=sys.stderr)
+        return 2
+    episodes = episodes[args.first :]
     if args.episodes is not None:
         if args.episodes < 1:
             print(f"muvla-eval: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
