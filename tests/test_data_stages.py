@@ -273,3 +273,29 @@ def test_scripts_have_help(capsys):
             _script(name).main(["--help"])
         assert exit_info.value.code == 0
         assert "usage:" in capsys.readouterr().out
+
+
+def test_skipping_text_id_statistics_writes_the_same_dataset(fx, tmp_path, monkeypatch):
+    """The writer stops LeRobot from computing per-episode statistics of the token-id features
+    (dropped afterwards anyway; most of the build's time): same data, same stats, same episodes."""
+    import contextlib
+    import json
+
+    import lerobot_muvla.data.writer as writer
+
+    def build(out):
+        cfg = BuildConfig(
+            trajectories=[str(fx["trajectories"])], out=str(out), stages=("stage2",), progress=False
+        )
+        return Path(build_stages(cfg)["stage2"]["root"])
+
+    fast = build(tmp_path / "fast")
+    monkeypatch.setattr(writer, "_no_stats_for", lambda keys: contextlib.nullcontext())
+    plain = build(tmp_path / "plain")
+    for rel in ("meta/stats.json", "meta/info.json"):
+        assert json.loads((fast / rel).read_text()) == json.loads((plain / rel).read_text()), rel
+    for part in ("data", "meta/episodes"):
+        files = sorted(p.relative_to(fast) for p in (fast / part).rglob("*.parquet"))
+        assert files == sorted(p.relative_to(plain) for p in (plain / part).rglob("*.parquet"))
+        for f in files:
+            assert pq.read_table(fast / f).equals(pq.read_table(plain / f)), f

@@ -16,6 +16,7 @@ import json
 import os
 import shutil
 from collections.abc import Iterable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -57,6 +58,27 @@ def _replace_dir(tmp: Path, final: Path) -> None:
         shutil.rmtree(trash, ignore_errors=True)
 
 
+@contextmanager
+def _no_stats_for(keys: Iterable[str]):
+    """LeRobot computes per-episode statistics (with quantile histograms) of every numeric feature
+    in save_episode; those of the token-id features are dropped again afterwards (drop_stats), and
+    over a 480-wide id vector they were most of the build's time. Skip them at the source."""
+    from lerobot.datasets import dataset_writer
+
+    skip = set(keys)
+    original = dataset_writer.compute_episode_stats
+
+    def without(episode_data, features, *args, **kwargs):
+        data = {k: v for k, v in episode_data.items() if k not in skip}
+        return original(data, features, *args, **kwargs)
+
+    dataset_writer.compute_episode_stats = without
+    try:
+        yield
+    finally:
+        dataset_writer.compute_episode_stats = original
+
+
 def write_dataset(
     root: str | os.PathLike,
     repo_id: str,
@@ -88,20 +110,23 @@ def write_dataset(
     )
     rows = []
     try:
-        for ep in tqdm(episodes, desc=progress, total=total, unit="ep", disable=progress is None):
-            n = len(ep)
-            for k, col in ep.columns.items():
-                if k not in features:
-                    raise KeyError(f"episode {len(rows)}: column {k!r} is not a feature of {repo_id}")
-                if len(col) != n:
-                    raise ValueError(f"episode {len(rows)}: column {k!r} has {len(col)} frames, expected {n}")
-            for t in range(n):
-                frame = {k: _frame_value(features[k], col[t]) for k, col in ep.columns.items()}
-                frame["task"] = ep.task
-                ds.add_frame(frame)
-            ds.save_episode()
-            rows.append(ep.meta)
-        ds.finalize()
+        with _no_stats_for(TEXT_ID_KEYS):
+            for ep in tqdm(episodes, desc=progress, total=total, unit="ep", disable=progress is None):
+                n = len(ep)
+                for k, col in ep.columns.items():
+                    if k not in features:
+                        raise KeyError(f"episode {len(rows)}: column {k!r} is not a feature of {repo_id}")
+                    if len(col) != n:
+                        raise ValueError(
+                            f"episode {len(rows)}: column {k!r} has {len(col)} frames, expected {n}"
+                        )
+                for t in range(n):
+                    frame = {k: _frame_value(features[k], col[t]) for k, col in ep.columns.items()}
+                    frame["task"] = ep.task
+                    ds.add_frame(frame)
+                ds.save_episode()
+                rows.append(ep.meta)
+            ds.finalize()
         if not rows:
             raise ValueError(f"no episodes to write for {repo_id}")
         _postprocess(tmp, rows, build_info)
