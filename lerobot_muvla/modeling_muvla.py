@@ -381,6 +381,15 @@ class MUVLAPolicy(PreTrainedPolicy):
         return rtg_from_rewards(rewards, self.config.rtg_gamma, pad)
 
     @torch.no_grad()
+    def action_logits(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor | None]:
+        """Teacher-forced chunk logits (B, K, A), the target ids (B, K) and their pad mask for a
+        training-style batch: diagnostics (eval/input_use.py), no loss, no caches."""
+        self.eval()
+        actions, pad = self._action_targets(batch)
+        inputs = self._model_inputs(batch)
+        return self.model.forward_actions(**inputs, actions=actions, action_pad=pad)["logits"], actions, pad
+
+    @torch.no_grad()
     def predict_rtg(self, batch: dict[str, Tensor]) -> Tensor:
         """The reward head's RTG estimate (B,) for a training-style batch: diagnostics only."""
         self.eval()

@@ -1,0 +1,182 @@
+"""Which inputs does a trained MUVLA policy act on? Teacher-forced action accuracy on dataset
+samples with each input taken away in turn.
+
+On frames of a stage-2 (or stage-3) dataset, the checkpoint's action logits are computed with the
+real inputs and with one input replaced: the RGB frames (history included) or the map image blanked
+(zeros) or shuffled (every sample gets another sample's), or the instruction shuffled (another
+sample's goal). An input the policy relies on costs accuracy when it is taken away; one it ignores
+costs nothing. An ObjectNav policy that ignores the map has no memory beyond its three history
+frames, and one that ignores the instruction searches for every goal alike.
+
+    python -m lerobot_muvla.eval.input_use --checkpoint CKPT --dataset DATA/stage2 --samples 400 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from lerobot_muvla.constants import ACTION_STOP
+from lerobot_muvla.data.features import FPS
+
+CONDITIONS = ("real", "rgb_blank", "rgb_shuffled", "map_blank", "map_shuffled", "instruction_shuffled")
+MAP_CONDITIONS = ("map_blank", "map_shuffled")
+
+
+def derangement(n: int, seed: int) -> np.ndarray:
+    """A permutation of range(n) that moves every element (a rotation by a random non-zero offset)."""
+    if n < 2:
+        raise ValueError(f"need at least 2 samples to shuffle inputs between them, got {n}")
+    rng = np.random.default_rng(seed)
+    return np.roll(np.arange(n), 1 + int(rng.integers(n - 1)))
+
+
+def action_scores(logits, targets, pad) -> dict[str, float]:
+    """Accuracy over the chunk's valid steps, of the first action, mean CE, and STOP precision /
+    recall of the first action (the decision that ends an episode)."""
+    import torch
+    import torch.nn.functional as F
+
+    valid = torch.ones_like(targets, dtype=torch.bool) if pad is None else ~pad.bool()
+    pred = logits.argmax(-1)
+    ce = F.cross_entropy(logits.flatten(0, 1), targets.clamp(min=0).flatten(), reduction="none")
+    first_ok = valid[:, 0]
+    p0, t0 = pred[:, 0][first_ok], targets[:, 0][first_ok]
+    stop_pred, stop_true = p0 == ACTION_STOP, t0 == ACTION_STOP
+    hit = int((stop_pred & stop_true).sum())
+    return {
+        "action_accuracy": round(float(((pred == targets) & valid).sum() / valid.sum().clamp(min=1)), 4),
+        "first_action_accuracy": round(float((p0 == t0).float().mean()) if len(t0) else 0.0, 4),
+        "bc_loss": round(float((ce * valid.flatten()).sum() / valid.sum().clamp(min=1)), 4),
+        "stop_precision": round(hit / max(int(stop_pred.sum()), 1), 4),
+        "stop_recall": round(hit / max(int(stop_true.sum()), 1), 4),
+    }
+
+
+def _sample_indices(dataset, n: int, seed: int) -> list[int]:
+    """n frames (history-only stop-clip frames excluded: they carry no action target), sorted."""
+    from lerobot_muvla.configuration_muvla import HISTORY_ONLY_KEY
+
+    candidates = np.arange(len(dataset))
+    if HISTORY_ONLY_KEY in dataset.features:
+        flags = np.asarray(dataset.hf_dataset[HISTORY_ONLY_KEY]).reshape(-1).astype(bool)
+        candidates = candidates[~flags]
+    rng = np.random.default_rng(seed)
+    return sorted(rng.choice(candidates, size=min(n, len(candidates)), replace=False).tolist())
+
+
+def evaluate(policy, preprocessor, dataset, n_samples: int = 400, seed: int = 0, batch_size: int = 32,
+             progress: bool = True) -> dict:  # fmt: skip
+    """Scores per condition and their difference from ``real`` (see the module docstring)."""
+    import torch
+    from tqdm import tqdm
+
+    from lerobot_muvla.configuration_muvla import MAP_KEY, RGB_KEY
+
+    indices = _sample_indices(dataset, n_samples, seed)
+    perm = torch.from_numpy(derangement(len(indices), seed + 1))
+    items = [dataset[i] for i in tqdm(indices, desc="samples", disable=not progress, file=sys.stderr)]
+    conditions = [c for c in CONDITIONS if policy.config.use_map or c not in MAP_CONDITIONS]
+    outputs: dict[str, list] = {c: [] for c in conditions}
+    targets, pads = [], []
+    for start in tqdm(range(0, len(items), batch_size), desc="score", disable=not progress, file=sys.stderr):
+        sl = slice(start, start + batch_size)
+        chunk = items[sl]
+        other = [items[int(j)] for j in perm[sl]]
+        raw = torch.utils.data.default_collate(chunk)
+        for cond in conditions:
+            batch = dict(raw)
+            if cond == "rgb_blank":
+                batch[RGB_KEY] = torch.zeros_like(raw[RGB_KEY])
+            elif cond == "rgb_shuffled":
+                batch[RGB_KEY] = torch.stack([it[RGB_KEY] for it in other])
+            elif cond == "map_blank":
+                batch[MAP_KEY] = torch.zeros_like(raw[MAP_KEY])
+            elif cond == "map_shuffled":
+                batch[MAP_KEY] = torch.stack([it[MAP_KEY] for it in other])
+            elif cond == "instruction_shuffled":
+                batch["task"] = [it["task"] for it in other]
+            logits, actions, pad = policy.action_logits(preprocessor(batch))
+            outputs[cond].append(logits)
+            if cond == "real":
+                targets.append(actions)
+                pads.append(pad)
+    target = torch.cat(targets)
+    pad = None if pads[0] is None else torch.cat(pads)
+    scores = {c: action_scores(torch.cat(v), target, pad) for c, v in outputs.items()}
+    real = scores["real"]
+    drops = {
+        c: round(real["action_accuracy"] - s["action_accuracy"], 4) for c, s in scores.items() if c != "real"
+    }
+    return {"n_samples": len(indices), "conditions": scores, "accuracy_drop": drops}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m lerobot_muvla.eval.input_use", description=__doc__.splitlines()[0]
+    )
+    p.add_argument("--checkpoint", required=True, help="a MUVLA checkpoint (pretrained_model folder)")
+    p.add_argument("--dataset", required=True, help="a stage-2 or stage-3 dataset root")
+    p.add_argument("--samples", type=int, default=400)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="write the JSON result to this file too")
+    p.add_argument("--json", action="store_true", help="print only the JSON result")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    for path, what in (
+        (Path(args.checkpoint) / "config.json", "--checkpoint"),
+        (Path(args.dataset) / "meta" / "info.json", "--dataset"),
+    ):
+        if not path.is_file():
+            print(f"input_use: {what} {path.parent} has no {path.name}", file=sys.stderr)
+            return 2
+    if args.samples < 2:
+        print(f"input_use: --samples must be >= 2, got {args.samples}", file=sys.stderr)
+        return 2
+    from lerobot.configs import PreTrainedConfig
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+    from lerobot.policies.factory import make_pre_post_processors
+
+    import lerobot_muvla.lerobot_plugin  # noqa: F401
+    from lerobot_muvla.modeling_muvla import MUVLAPolicy
+
+    config = PreTrainedConfig.from_pretrained(args.checkpoint)
+    if config.type != "muvla":
+        print(f"input_use: {args.checkpoint} is a {config.type!r} checkpoint, not muvla", file=sys.stderr)
+        return 2
+    config.device = "cpu"
+    policy = MUVLAPolicy.from_pretrained(args.checkpoint, config=config)
+    preprocessor, _ = make_pre_post_processors(config, pretrained_path=str(args.checkpoint))
+    meta = LeRobotDatasetMetadata(f"local/{Path(args.dataset).name}", root=args.dataset)
+    if "action" not in meta.features:
+        print(f"input_use: {args.dataset} has no action column", file=sys.stderr)
+        return 2
+    deltas = {
+        key: [i / FPS for i in config.observation_delta_indices]
+        for key in meta.features
+        if key.startswith("observation.") and key in config.input_features
+    }
+    deltas["action"] = [i / FPS for i in config.action_delta_indices]
+    dataset = LeRobotDataset(
+        f"local/{Path(args.dataset).name}", root=args.dataset, delta_timestamps=deltas, video_backend="pyav"
+    )
+    result = evaluate(policy, preprocessor, dataset, args.samples, args.seed, progress=not args.json)
+    result["checkpoint"], result["dataset"] = str(args.checkpoint), str(args.dataset)
+    if args.out:
+        Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+    if not args.json:
+        for cond, s in result["conditions"].items():
+            print(f"{cond:21s} " + "  ".join(f"{k} {v}" for k, v in s.items()))
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
