@@ -171,3 +171,64 @@ def test_egomap_fast_path_equals_the_rule_inside_and_at_the_map_edge():
         np.testing.assert_array_equal(
             renderer.render_labels(labels, np.array(pose)), _reference_egomap(labels, pose, 8.0, 64)
         )
+
+
+def _reference_recent_moves(t, n):
+    """describe.recent_moves before it read the runs from the end."""
+    from lerobot_muvla.mapping.describe import segment_text
+
+    phrases = [p for p in (segment_text(k, v) for k, v in t.segments) if p is not None]
+    return ", ".join(phrases[-n:]) if phrases else "did not move"
+
+
+def _reference_actions_text(actions, max_runs):
+    """describe.actions_text before it read the last runs from the end."""
+    from lerobot_muvla.mapping.describe import ACTION_WORDS, action_runs, count_phrase, number
+
+    runs = action_runs(actions)
+    if not runs:
+        return "Actions: none yet."
+    shown = runs[-max_runs:]
+    body = ", ".join(f"{ACTION_WORDS[a]} ({number(n)})" for a, n in shown)
+    earlier = sum(n for _, n in runs[: len(runs) - len(shown)])
+    if earlier:
+        body = f"{count_phrase(earlier, 'earlier action', 'earlier actions')}, then {body}"
+    return f"Actions: {body}."
+
+
+def test_text_fast_paths_equal_the_full_scans():
+    """recent_moves and actions_text read only the end of the history; the texts stay the same."""
+    from lerobot_muvla.data.fastfacts import TrajectorySummary
+    from lerobot_muvla.mapping.describe import actions_text, recent_moves
+    from lerobot_muvla.mapping.facts import summarize_trajectory
+
+    rng = np.random.default_rng(11)
+    for trial in range(300):
+        n = int(rng.integers(0, 120))
+        # Runs of repeated actions (as agents act), sometimes a single action id, numpy ints or a tuple.
+        ids = np.repeat(rng.integers(0, 4, size=n), rng.integers(1, 6, size=n))[: int(rng.integers(0, 400))]
+        if trial % 7 == 0:
+            ids = np.zeros(len(ids), np.int64) + int(rng.integers(0, 4))
+        actions = ids if trial % 3 == 0 else (tuple(ids.tolist()) if trial % 3 == 1 else ids.tolist())
+        for max_runs in (16, 1, 3, 0, -2, 500):
+            assert actions_text(actions, max_runs) == _reference_actions_text(actions, max_runs)
+        # A pose history with forward runs, turns of every size (some too small to mention) and stays.
+        steps = rng.choice([0.0, 0.25, 0.0005], size=len(ids), p=[0.3, 0.6, 0.1])
+        turns = rng.choice([0.0, math.radians(30), -math.radians(30), math.radians(10), 1e-4], size=len(ids))
+        yaw = np.cumsum(turns) + rng.uniform(-3, 3)
+        poses = np.stack([np.cumsum(steps * np.cos(yaw)), np.cumsum(steps * np.sin(yaw)), yaw], 1)
+        summary = TrajectorySummary()
+        for i, pose in enumerate(poses):
+            summary.add(pose)
+            if i % 17 == 0 or i == len(poses) - 1:
+                t = summary.fact()
+                assert t == summarize_trajectory(poses[: i + 1])
+                for k in (4, 1, 2, 0, -1, 50):
+                    assert recent_moves(t, k) == _reference_recent_moves(t, k)
+    for bad in ([0, 1, 7, "x"], [1, "x", 9], [2, 2, 4]):
+        with pytest.raises(ValueError) as ours:
+            actions_text(bad)
+        with pytest.raises(ValueError) as theirs:
+            _reference_actions_text(bad, 16)
+        assert str(ours.value) == str(theirs.value)
+    assert actions_text(iter([1, 1, 2])) == _reference_actions_text([1, 1, 2], 16)

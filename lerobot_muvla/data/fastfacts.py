@@ -9,7 +9,8 @@ category cell (~1-4 ms per frame as the map grows). Here:
   category's cell count and box stay the same: the map only gains cells until a reset, so an
   equal count in an equal box is the same cells (most frames change no category, or one);
 - the nearest cell and bearing of every component is one numba pass (a stable lexsort's pick);
-- the sectors' 48 ray casts are one numba call; the trajectory summary is incremental;
+- the sectors' 48 ray casts are one numba call; the trajectory summary is incremental (each
+  finished run is rounded once);
 - facts_json writes json.dumps(asdict(facts)) without asdict's deep copies.
 Same arithmetic in the same order, so the facts are identical; tests hold the implementations
 together frame by frame on real episodes.
@@ -230,6 +231,7 @@ class TrajectorySummary:
         self.count = 0
         self.total = 0.0
         self.segments: list[list] = []
+        self._rounded: list[tuple[str, float]] = []  # the rounded segments but the last (final)
 
     def add(self, pose) -> None:
         b = (float(pose[0]), float(pose[1]), float(pose[2]))
@@ -254,6 +256,18 @@ class TrajectorySummary:
             else:
                 segs.append(["turn", turn])
 
+    def _rounded_segments(self) -> tuple[tuple[str, float], ...]:
+        """tuple((k, round(v, 3)) for k, v in self.segments): add() only ever grows the last
+        segment or appends one, so every earlier segment is rounded once and kept."""
+        segs, done = self.segments, self._rounded
+        while len(done) < len(segs) - 1:
+            k, v = segs[len(done)]
+            done.append((k, round(v, 3)))
+        if not segs:
+            return ()
+        k, v = segs[-1]
+        return (*done, (k, round(v, 3)))
+
     def fact(self) -> TrajectoryFact:
         if self.last is None:
             start_d, start_dir = 0.0, "ahead"
@@ -265,7 +279,7 @@ class TrajectorySummary:
         return TrajectoryFact(
             steps=max(self.count - 1, 0),
             distance_m=round(self.total, 3),
-            segments=tuple((k, round(v, 3)) for k, v in self.segments),
+            segments=self._rounded_segments(),
             start_distance_m=round(start_d, 3),
             start_direction=start_dir,
         )

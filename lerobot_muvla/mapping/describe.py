@@ -146,8 +146,19 @@ def segment_text(kind: str, amount: float) -> str | None:
 
 
 def recent_moves(t: TrajectoryFact, n: int = RECENT_SEGMENTS) -> str:
-    phrases = [p for p in (segment_text(k, v) for k, v in t.segments) if p is not None]
-    return ", ".join(phrases[-n:]) if phrases else "did not move"
+    """The last n mentionable runs of the trajectory (read from its end: a frame's text costs the
+    recent runs, not the whole episode)."""
+    if n <= 0:  # phrases[-n:] with n <= 0 keeps other runs than the last n: the plain list
+        phrases = [p for p in (segment_text(k, v) for k, v in t.segments) if p is not None]
+        return ", ".join(phrases[-n:]) if phrases else "did not move"
+    phrases = []
+    for k, v in reversed(t.segments):
+        p = segment_text(k, v)
+        if p is not None:
+            phrases.append(p)
+            if len(phrases) == n:
+                break
+    return ", ".join(reversed(phrases)) if phrases else "did not move"
 
 
 def trajectory_text(facts: MapFacts) -> str:
@@ -167,6 +178,9 @@ def describe(facts: MapFacts) -> str:
     return " ".join((objects_text(facts), space_text(facts), unexplored_text(facts), trajectory_text(facts)))
 
 
+_ACTION_IDS = frozenset(ACTION_WORDS)
+
+
 def action_runs(actions) -> list[tuple[int, int]]:
     """Run-length encoding of an action id sequence: [(action, count), ...]."""
     runs: list[list[int]] = []
@@ -183,12 +197,31 @@ def action_runs(actions) -> list[tuple[int, int]]:
 
 def actions_text(actions, max_runs: int = MAX_ACTION_RUNS) -> str:
     """The action history a_0..a_t, run-length summarised: "move forward (4), turn left (2)"."""
-    runs = action_runs(actions)
-    if not runs:
+    seq = list(actions)
+    try:
+        ids = list(map(int, seq))
+    except (TypeError, ValueError):
+        action_runs(seq)  # the error it meets first (an unknown id before the unconvertible item)
+        raise
+    if not ids:
         return "Actions: none yet."
-    shown = runs[-max_runs:]
+    if max_runs <= 0 or not _ACTION_IDS.issuperset(ids):
+        runs = action_runs(ids)  # raises on an unknown id, as it names the first one
+        shown = runs[-max_runs:]
+        earlier = sum(n for _, n in runs[: len(runs) - len(shown)])
+    else:
+        # The last max_runs runs, read from the end (the same runs action_runs would end with).
+        shown = []
+        i = len(ids)
+        while i > 0 and len(shown) < max_runs:
+            a, j = ids[i - 1], i - 1
+            while j > 0 and ids[j - 1] == a:
+                j -= 1
+            shown.append((a, i - j))
+            i = j
+        shown.reverse()
+        earlier = i  # the actions before the shown runs
     body = ", ".join(f"{ACTION_WORDS[a]} ({number(n)})" for a, n in shown)
-    earlier = sum(n for _, n in runs[: len(runs) - len(shown)])
     if earlier:
         body = f"{count_phrase(earlier, 'earlier action', 'earlier actions')}, then {body}"
     return f"Actions: {body}."
