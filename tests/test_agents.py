@@ -8,7 +8,13 @@ import pytest
 
 from lerobot_muvla.agents import AGENTS, make_agent
 from lerobot_muvla.agents.explorer import ExplorerAgent
-from lerobot_muvla.constants import ACTION_MOVE_FORWARD, ACTION_STOP, CATEGORY_INDEX
+from lerobot_muvla.constants import (
+    ACTION_MOVE_FORWARD,
+    ACTION_STOP,
+    ACTION_TURN_LEFT,
+    ACTION_TURN_RIGHT,
+    CATEGORY_INDEX,
+)
 from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
 from lerobot_muvla.sim.episodes import Episode, sample_house_episodes, split_seed
 from lerobot_muvla.sim.navigation import NavGrid
@@ -87,6 +93,86 @@ def test_blocked_moves_are_detected_marked_and_avoided():
         if a == ACTION_MOVE_FORWARD and poses[i][:2] == poses[i + 1][:2]
     ]
     assert len(blocked) == len(set(blocked))
+
+
+def test_steering_skips_headings_blocked_from_this_pose():
+    agent = make_agent("fbe")
+    _play(agent, open_room(), 1.5, 3.0, 0.0)  # any episode: reset sets the turn angle
+    turn = math.radians(30)
+    # Target straight ahead (+x), heading 0 blocked: turn to the nearer free heading (left first on a tie).
+    assert agent._steer_unblocked(0.0, 10.0, 0.0, [0.0]) == ACTION_TURN_LEFT
+    # Target 20 deg to the right: -30 deg is nearer than +30 deg.
+    dr, dc = math.sin(-math.radians(20)), math.cos(math.radians(20))
+    assert agent._steer_unblocked(dr, dc, 0.0, [0.0]) == ACTION_TURN_RIGHT
+    # Facing a free heading that is the best one left: move, even if the bearing is 30 deg off.
+    assert agent._steer_unblocked(0.0, 10.0, -turn, [0.0]) == ACTION_MOVE_FORWARD
+    # Not blocked: straight on.
+    assert agent._steer_unblocked(0.0, 10.0, 0.0, [math.pi]) == ACTION_MOVE_FORWARD
+
+
+def test_collision_marks_expire_and_failures_are_forgotten_before_giving_up():
+    agent = make_agent("fbe", mark_ttl=50)
+    _play(agent, open_room(), 1.5, 3.0, math.pi)  # no collision in this episode
+    assert agent.stats["collisions"] == 0 and agent.stats["forgets"] == 0
+    agent.close_stamp[:] = 0
+    agent.steps, agent.last_action, agent.last_pose = 10, ACTION_MOVE_FORWARD, (1.0, 0.0, 0.0)
+    agent._check_collision(1.0, 0.0, 0.0)  # the same pose after a forward move: blocked
+    assert agent.extra_obstacles.sum() > 0 and agent.blocked_moves == [(1.0, 0.0, 0.0)]
+    agent.steps = 10 + 49
+    assert agent.extra_obstacles.sum() > 0
+    agent.steps = 10 + 50
+    assert agent.extra_obstacles.sum() == 0  # the mark was a guess: it lapses
+    agent.blacklist.append((480, 500))
+    assert agent._forget_failures() and agent.blacklist == []
+    assert not agent._forget_failures()  # nothing left to forget: the agent may give up
+
+
+def test_stop_a_little_farther_when_blocked_on_the_way_in():
+    from lerobot_muvla.mapping.grid import CH_CATEGORY0
+
+    agent = make_agent("fbe")
+    _play(agent, open_room(), 1.5, 3.0, math.pi)
+    agent.goal_map[:] = 0
+    agent.mapper.map[0, CH_CATEGORY0 + agent.goal_index] = 0
+    agent.view_blockers[:] = 0
+    r, c = agent._cont_cell(0.0, 0.0)
+    agent.goal_map[int(r), int(c) + 18] = 1  # its centre is 0.925 m away
+    agent.collisions_in_row = 0
+    assert agent._goal_distance_m(r, c) == pytest.approx(0.925, abs=0.01)
+    assert not agent._in_reach(r, c)  # free to go closer: do
+    agent.collisions_in_row = 1
+    assert agent._in_reach(r, c)  # the last move towards it was blocked: stop here
+    agent.goal_map[int(r), int(c) + 18] = 0
+    agent.goal_map[int(r), int(c) + 19] = 1  # 0.975 m: too far even so
+    assert not agent._in_reach(r, c)
+
+
+def test_no_retry_of_a_blocked_move_breaks_the_bump_retrace_loop():
+    """val_100028_1 (generated house 100028): the old agent bumped a chair it had not mapped from
+    (1.17, 0.92) heading 21 deg three times, retraced three moves, came back to the same pose and
+    bumped again, a 39-step cycle until the 500-step limit (73 blocked moves, 24 escapes)."""
+    from lerobot_muvla.sim.world import load_world
+
+    episode = Episode("val_100028_1", 100028, "default", "toilet", 0.625, 3.175, -2.244268, 14.1641)
+    sim = ObjectNavSimulator()
+    sim.reset(episode, world=load_world(100028, "default"))
+    agent = make_agent("fbe")
+    agent.reset(sim)
+    actions = []
+    while not sim.done:
+        rgb, depth, semantic = sim.render()
+        obs = {"pixels": {"rgb": rgb}, "depth": depth, "semantic": semantic, "agent_pos": sim.gps_compass()}
+        actions.append(agent.act(obs))
+        sim.step(actions[-1])
+    row = sim.episode_row()
+    assert row["success"] == 1.0 and row["num_steps"] < 300
+    poses = sim.trajectory
+    blocked = [
+        (round(poses[i][0], 3), round(poses[i][1], 3), round(poses[i][2], 3))
+        for i, a in enumerate(actions[:-1])
+        if a == ACTION_MOVE_FORWARD and poses[i][:2] == poses[i + 1][:2]
+    ]
+    assert len(blocked) == len(set(blocked)) and agent.stats["escapes"] <= 2
 
 
 def test_agents_are_deterministic_given_the_seed():

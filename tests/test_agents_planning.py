@@ -162,3 +162,15 @@ def test_lattice_search_threads_a_gap_and_knows_when_there_is_none():
     assert math.hypot(r - 45.0, c - 41.5) <= 2.0
     free[30, 40:43] = False
     assert lattice_actions(free, 20.5, 20.5, start_yaw, 45.0, 41.5, 2.0, 5.0, math.radians(30)) is None
+
+
+def test_lattice_search_never_repeats_a_known_blocked_move():
+    from lerobot_muvla.agents.lattice import lattice_actions
+
+    free = np.ones((60, 60), bool)  # the map shows nothing ahead, yet this move was blocked
+    args = (free, 30.5, 10.5, 0.0, 30.5, 45.5, 2.0, 5.0, math.radians(30))
+    assert lattice_actions(*args)[0] == ACTION_MOVE_FORWARD  # straight ahead
+    actions = lattice_actions(*args, blocked=[(30.5, 10.5, 0.0)])
+    assert actions is not None and actions[0] != ACTION_MOVE_FORWARD  # turns first
+    # The block is of that pose and heading only: from a pose 5 cells on the move is allowed.
+    assert lattice_actions(*args, blocked=[(30.5, 15.5, 0.0)])[0] == ACTION_MOVE_FORWARD

@@ -17,7 +17,9 @@ Why the defaults (tuned on train-split episodes, see docs/agents.md):
 - stop 0.9 m from a mapped goal cell that is in sight: success needs a navigable cell within 1.0 m
   of the object that sees it past any wall (ObjectNav's view points); mapped cells sit on the
   object's surface, at most ~7 cm off after the two grid quantisations, and walls are told from
-  furniture by the agent's own layer of structure above the camera (layers.py).
+  furniture by the agent's own layer of structure above the camera (layers.py). 0.95 m when the
+  last forward move was blocked: the object stands behind or above something (a TV over a
+  cabinet) and bumping on used to run out the 500 steps at a view point.
 """
 
 from __future__ import annotations
@@ -60,6 +62,7 @@ class ExplorerConfig:
     min_planning_radius_m: float = 0.08  # last resort in tight spots
     field_scale: int = 2  # fast marching on 10 cm cells (planner.AgentField)
     stop_radius_m: float = 0.9  # STOP when a mapped goal cell is this close
+    blocked_stop_radius_m: float = 0.95  # ... or this close when the move towards it was blocked
     approach_radius_m: float = 0.75  # path target: traversable cells this close to a goal cell
     replan_every: int = 6  # steps between replans (also on collision, new goal cells, deviation)
     lookahead_m: float = 1.0  # farthest path point steered at (its straight line must be free)
@@ -74,6 +77,7 @@ class ExplorerConfig:
     close_obstacles: bool = True  # depth clipped at its minimum marks an obstacle (layers.py)
     collision_mark_ahead_m: float = 0.3  # a blocked move marks a short wall this far ahead
     collision_mark_half_width_m: float = 0.1
+    mark_ttl: int = 100  # steps a collision / close-obstacle mark lasts (guesses; a doorway must reopen)
     max_collisions_before_escape: int = 3
     backtrack_moves: int = 3  # an escape retraces this many of the last forward moves
     lattice_after_collisions: int = 2  # blocked moves within 12 steps that start a lattice search
@@ -118,12 +122,14 @@ class ExplorerAgent(RecoveryMixin):
                 camera_height=s.camera_height, min_depth=s.min_depth, max_depth=s.max_depth,
             )  # fmt: skip
             self.goal_map = np.zeros(size, np.uint8)
-            self.extra_obstacles = np.zeros(size, np.uint8)  # collision marks + close obstacles
+            self.close_stamp = np.zeros(size, np.int32)  # 1 + the step a close obstacle was last seen
+            self.collision_stamp = np.zeros(size, np.int32)  # 1 + the step a collision mark was made
             self.view_blockers = np.zeros(size, np.uint8)  # structure above the camera
         else:
             self.mapper.reset()
             self.goal_map[:] = 0
-            self.extra_obstacles[:] = 0
+            self.close_stamp[:] = 0
+            self.collision_stamp[:] = 0
             self.view_blockers[:] = 0
         self._camera_height = s.camera_height
         self._focal = focal_length(s.width, s.hfov_deg)
@@ -141,6 +147,7 @@ class ExplorerAgent(RecoveryMixin):
         self.moves: list[float] = []  # headings of the successful forward moves, for backtracking
         self.collisions_in_row = 0
         self.recent_collisions: list[int] = []  # steps of the blocked moves lately
+        self.blocked_moves: list[tuple[float, float, float]] = []  # (x, y, yaw) of blocked forward moves
         self.goal_pixels = 0
         self.blacklist: list[tuple[int, int]] = []
         self.plan: _Plan | None = None
@@ -148,7 +155,7 @@ class ExplorerAgent(RecoveryMixin):
         self.best_target_dist = math.inf
         self.steps_since_progress = 0
         self.next_replan = 0
-        self.stats = {"replans": 0, "collisions": 0, "escapes": 0, "lattice": 0}
+        self.stats = {"replans": 0, "collisions": 0, "escapes": 0, "lattice": 0, "forgets": 0}
 
     # --------------------------------------------------------------------- step
     def act(self, observation: dict) -> int:
@@ -166,7 +173,9 @@ class ExplorerAgent(RecoveryMixin):
             self._camera_height + 0.15, lo, hi, CELL_SIZE, 2,
         )  # fmt: skip
         if self.config.close_obstacles:
-            mark_close_obstacles(depth, x, y, yaw, self.extra_obstacles, self._focal, lo, lo, CELL_SIZE, 2)
+            mark_close_obstacles(
+                depth, x, y, yaw, self.close_stamp, self._focal, lo, lo, CELL_SIZE, 2, self.steps + 1
+            )
         self._check_collision(x, y, yaw)
         action = self._decide(x, y, yaw, n_goal)
         self.steps += 1
@@ -175,7 +184,7 @@ class ExplorerAgent(RecoveryMixin):
 
     def _decide(self, x: float, y: float, yaw: float, n_goal: int) -> int:
         r, c = self._cont_cell(x, y)
-        if self._goal_distance_m(r, c) <= self.config.stop_radius_m:
+        if self._in_reach(r, c):
             return ACTION_STOP
         if self.spin_left > 0:
             self.spin_left -= 1
@@ -202,9 +211,21 @@ class ExplorerAgent(RecoveryMixin):
         half = self.config.map_size // 2
         return y / CELL_SIZE + half, x / CELL_SIZE + half
 
+    def _cell_pose(self, r: float, c: float) -> tuple[float, float]:
+        """(x, y) of continuous map coordinates (the inverse of _cont_cell)."""
+        half = self.config.map_size // 2
+        return (c - half) * CELL_SIZE, (r - half) * CELL_SIZE
+
+    def _in_reach(self, r: float, c: float) -> bool:
+        """A mapped goal cell is in sight and within stop_radius_m, or within blocked_stop_radius_m
+        right after a blocked move (bumped on the way in: it gets no closer from here)."""
+        d, cfg = self._goal_distance_m(r, c), self.config
+        return d <= cfg.stop_radius_m or (d <= cfg.blocked_stop_radius_m and self.collisions_in_row > 0)
+
     def _goal_distance_m(self, r: float, c: float) -> float:
         """Distance to the nearest mapped goal cell if it is in sight (inf otherwise), in metres."""
-        radius = int(math.ceil(self.config.stop_radius_m / CELL_SIZE)) + 1
+        cfg = self.config
+        radius = int(math.ceil(max(cfg.stop_radius_m, cfg.blocked_stop_radius_m) / CELL_SIZE)) + 1
         m = self.config.map_size
         r0, r1 = max(int(r) - radius, 0), min(int(r) + radius + 1, m)
         c0, c1 = max(int(c) - radius, 0), min(int(c) + radius + 1, m)
@@ -233,14 +254,14 @@ class ExplorerAgent(RecoveryMixin):
         low = cfg.min_planning_radius_m
         return ((full, True), (AGENT_RADIUS, True), (low, True), (low, False))
 
-    def _replan(self, r: float, c: float) -> None:
+    def _replan(self, r: float, c: float, retry: bool = False) -> None:
         cfg = self.config
         self.stats["replans"] += 1
         self.next_replan = self.steps + cfg.replan_every
         w0, w1, v0, v1 = self._window(int(r), int(c))
         grid = self.mapper.map[0]
         mapped = grid[CH_OBSTACLE, w0:w1, v0:v1]
-        marked = mapped | self.extra_obstacles[w0:w1, v0:v1]
+        marked = mapped | self._extra(w0, w1, v0, v1)
         explored = grid[CH_EXPLORED, w0:w1, v0:v1]
         goal = (grid[CH_CATEGORY0 + self.goal_index, w0:w1, v0:v1] | self.goal_map[w0:w1, v0:v1]) > 0
         agent = (int(r) - w0, int(c) - v0)
@@ -262,6 +283,8 @@ class ExplorerAgent(RecoveryMixin):
             if choice is not None:
                 break
         if choice is None:
+            if not sealed and not retry and self._forget_failures():
+                return self._replan(r, c, retry=True)  # try again what was given up on before STOP
             self.plan = None
             if sealed:
                 self._start_escape()
@@ -383,6 +406,9 @@ class ExplorerAgent(RecoveryMixin):
         tr, tc = plan.path[min(max(i, self.path_index + 1), len(plan.path) - 1)]
         if math.hypot(tr - r, tc - c) < 0.5:
             return ACTION_TURN_LEFT  # degenerate path (target under the agent): look around
+        blocked = self._blocked_headings(*self._cell_pose(r, c))
+        if blocked:  # a forward move from here was blocked: never retry it (recovery.py)
+            return self._steer_unblocked(tr - r, tc - c, yaw, blocked)
         return planner.steer(tr - r, tc - c, yaw, math.radians(cfg.heading_tolerance_deg))
 
 

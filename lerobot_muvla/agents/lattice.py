@@ -30,12 +30,15 @@ def lattice_actions(
     step_cells: float,
     turn: float,
     max_expansions: int = 20_000,
+    blocked=(),
 ) -> list[int] | None:
     """Actions (no STOP) that bring the pose within goal_radius cells of the goal, or None.
 
     Coordinates are continuous cells of ``free`` (row grows with +y, col with +x, as in grid.py);
     headings are yaw + k * turn. States are deduplicated by cell and heading; the heuristic is the
-    straight-line distance in forward moves (admissible).
+    straight-line distance in forward moves (admissible). blocked: (row, col, heading) of forward
+    moves known to be blocked (the map may not show why); no plan repeats one from within 0.6
+    cells (3 cm) of its pose.
     """
     n_headings = int(round(2 * math.pi / turn))
     dr = [step_cells * math.sin(yaw + k * turn) for k in range(n_headings)]
@@ -65,7 +68,7 @@ def lattice_actions(
             (ACTION_TURN_RIGHT, rr, cc, (k - 1) % n_headings, TURN_COST),
         ]
         nr, nc = rr + dr[k], cc + dc[k]
-        if line_is_free(free, rr, cc, nr, nc):
+        if line_is_free(free, rr, cc, nr, nc) and not _is_blocked(blocked, rr, cc, yaw + k * turn):
             successors.append((ACTION_MOVE_FORWARD, nr, nc, k, 1.0))
         for action, sr, sc, sk, cost in successors:
             skey = (int(sr), int(sc), sk)
@@ -75,3 +78,12 @@ def lattice_actions(
                 parents[skey] = (key, action)
                 heapq.heappush(heap, (ng + h(sr, sc), ng, skey, sr, sc, sk))
     return None
+
+
+def _is_blocked(blocked, r: float, c: float, heading: float) -> bool:
+    for br, bc, bh in blocked:
+        if abs(br - r) < 0.6 and abs(bc - c) < 0.6:
+            d = heading - bh
+            if abs(math.atan2(math.sin(d), math.cos(d))) < 0.05:
+                return True
+    return False

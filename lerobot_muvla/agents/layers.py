@@ -70,8 +70,9 @@ def nearest_marked(grid, r: float, c: float, radius: int) -> float:
 
 
 @njit(cache=True)
-def mark_close_obstacles(depth, x, y, yaw, grid, focal, clip_depth, mark_depth, cell, stride) -> int:
-    """Mark grid cells at mark_depth along lower-half pixels whose depth is <= clip_depth.
+def mark_close_obstacles(depth, x, y, yaw, grid, focal, clip_depth, mark_depth, cell, stride, value=1) -> int:
+    """Set grid cells at mark_depth along lower-half pixels whose depth is <= clip_depth to value
+    (1, or a time stamp); returns how many cells changed.
 
     Every stride-th row and column is enough: neighbouring rays land in the same 5 cm cells.
     """
@@ -90,8 +91,8 @@ def mark_close_obstacles(depth, x, y, yaw, grid, focal, clip_depth, mark_depth, 
             left = -((j + 0.5) - cx) / focal * mark_depth
             col = int(math.floor((x + mark_depth * c - left * s) / cell)) + half
             row = int(math.floor((y + mark_depth * s + left * c) / cell)) + half
-            if 0 <= row < m and 0 <= col < m and grid[row, col] == 0:
-                grid[row, col] = 1
+            if 0 <= row < m and 0 <= col < m and grid[row, col] != value:
+                grid[row, col] = value
                 n += 1
     return n
 
