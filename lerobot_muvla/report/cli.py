@@ -71,11 +71,20 @@ def _trajectories(tree: OutTree, images: Path, episode_id: str | None, muvla: st
     players: list[tuple[str, object]] = [("FBE", make_agent("fbe", seed=seed))]
     ckpt = figures.muvla_checkpoint(tree, REPO, muvla)
     if ckpt is not None:
+        import shlex
+
+        from lerobot_muvla.eval.cli import split_policy_overrides
         from lerobot_muvla.eval.policy_agent import PolicyAgent
 
-        players.append((f"MUVLA ({muvla})", PolicyAgent(ckpt)))
+        # Replay with the evaluation's own --policy.* settings (e.g. its decoding) and seed.
+        evaluated = tree.eval("val", f"muvla_{muvla}")
+        command = evaluated.command if evaluated is not None and evaluated.command else ""
+        _, overrides = split_policy_overrides(shlex.split(command))
+        policy_seed = int(command_arg(command or None, "--seed") or 0)
+        players.append((f"MUVLA ({muvla})", PolicyAgent(ckpt, overrides=overrides, seed=policy_seed)))
         shown = ckpt.relative_to(REPO) if ckpt.is_relative_to(REPO) else ckpt
-        note = f"; MUVLA checkpoint {shown}"
+        settings = "".join(f" --policy.{k}={v}" for k, v in overrides.items())
+        note = f"; MUVLA checkpoint {shown}{settings}"
     else:
         note = f"; no MUVLA checkpoint under OUT/runs/{muvla}, so FBE only"
     log(f"report: replaying {episode.episode_id} with {', '.join(p for p, _ in players)}")
