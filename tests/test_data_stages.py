@@ -2,6 +2,7 @@
 a policy preprocessor from LeRobot's factory, check.py, the dataset card and shard merging."""
 
 import importlib.util
+import json
 import shutil
 from pathlib import Path
 
@@ -265,6 +266,10 @@ def test_merge_shards_with_lerobot_aggregation(fx, tmp_path):
     assert (second["muvla/source_episode"] >= n).all()  # re-based into the second half
     violations, summary = check_dataset(root)
     assert not violations and summary["stop_share"] >= 0.10
+    merged = json.loads((root / "meta" / "muvla.json").read_text())["stop_augmentation"]
+    single = json.loads((fx["stage2"] / "meta" / "muvla.json").read_text())["stop_augmentation"]
+    assert merged["trained_frames_after"] == 2 * single["trained_frames_after"]
+    assert merged["share_after"] == single["share_after"] == summary["stop_share"]
 
 
 def test_scripts_have_help(capsys):

@@ -107,8 +107,11 @@ def merge_stage_datasets(
                 target_share=sas[0]["target_share"],
                 reachable=all(s["reachable"] for s in sas),
             )
+            # The share counts trained frames (history-only stop-clip frames have no action loss).
+            sa["trained_frames_after"] = sum(s.get("trained_frames_after", s["frames_after"]) for s in sas)
+            sa["history_only_frames"] = sa["frames_after"] - sa["trained_frames_after"]
             sa["share_before"] = round(sa["stop_frames_before"] / max(sa["frames_before"], 1), 4)
-            sa["share_after"] = round(sa["stop_frames_after"] / max(sa["frames_after"], 1), 4)
+            sa["share_after"] = round(sa["stop_frames_after"] / max(sa["trained_frames_after"], 1), 4)
             merged["stop_augmentation"] = sa
         _atomic_json(tmp / BUILD_INFO, merged)
         out.parent.mkdir(parents=True, exist_ok=True)
