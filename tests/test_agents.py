@@ -26,9 +26,14 @@ from tests.scenes import open_room, wall_room
 
 def _play(agent, house, x, y, yaw, goal="chair"):
     """Run one episode in a hand-made house; returns (metrics row, actions, simulator)."""
-    sim = ObjectNavSimulator()
     episode = Episode("t_0", -1, "test", goal, x, y, yaw, 0.0)
-    sim.reset(episode, world=World(house=house, nav=NavGrid(house)))
+    return _run(agent, episode, World(house=house, nav=NavGrid(house)))
+
+
+def _run(agent, episode, world):
+    """Play an episode to its end in a world; returns (metrics row, actions, simulator)."""
+    sim = ObjectNavSimulator()
+    sim.reset(episode, world=world)
     agent.reset(sim)
     actions = []
     while not sim.done:
@@ -154,17 +159,8 @@ def test_no_retry_of_a_blocked_move_breaks_the_bump_retrace_loop():
     from lerobot_muvla.sim.world import load_world
 
     episode = Episode("val_100028_1", 100028, "default", "toilet", 0.625, 3.175, -2.244268, 14.1641)
-    sim = ObjectNavSimulator()
-    sim.reset(episode, world=load_world(100028, "default"))
     agent = make_agent("fbe")
-    agent.reset(sim)
-    actions = []
-    while not sim.done:
-        rgb, depth, semantic = sim.render()
-        obs = {"pixels": {"rgb": rgb}, "depth": depth, "semantic": semantic, "agent_pos": sim.gps_compass()}
-        actions.append(agent.act(obs))
-        sim.step(actions[-1])
-    row = sim.episode_row()
+    row, actions, sim = _run(agent, episode, load_world(100028, "default"))
     assert row["success"] == 1.0 and row["num_steps"] < 300
     poses = sim.trajectory
     blocked = [

@@ -284,7 +284,6 @@ def test_skipping_text_id_statistics_writes_the_same_dataset(fx, tmp_path, monke
     """The writer stops LeRobot from computing per-episode statistics of the token-id features
     (dropped afterwards anyway; most of the build's time): same data, same stats, same episodes."""
     import contextlib
-    import json
 
     import lerobot_muvla.data.writer as writer
 

@@ -30,6 +30,25 @@ SMALL = [
 ]
 
 
+def _train_flags(stage2: Path, out: Path) -> list[str]:
+    """A 3-step stage-2 lerobot-train run of the small network on the fixture."""
+    return [
+        "--policy.type=muvla",
+        "--policy.stage=behavior_cloning",
+        "--dataset.repo_id=local/stage2",
+        f"--dataset.root={stage2}",
+        "--policy.push_to_hub=false",
+        "--policy.device=cpu",
+        *SMALL,
+        "--steps=3",
+        "--batch_size=4",
+        "--num_workers=0",
+        "--log_freq=1",
+        "--save_freq=3",
+        f"--output_dir={out}",
+    ]
+
+
 def _run(cmd: list[str], timeout: int = 240) -> subprocess.CompletedProcess:
     out = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=timeout, check=False)
     assert out.returncode == 0, f"{cmd[0]} failed:\n{out.stdout[-2000:]}\n{out.stderr[-4000:]}"
@@ -44,19 +63,7 @@ def checkpoint(tmp_path_factory) -> Path:
     res = _run(
         [
             str(BIN / "lerobot-train"),
-            "--policy.type=muvla",
-            "--policy.stage=behavior_cloning",
-            "--dataset.repo_id=local/stage2",
-            f"--dataset.root={stage2}",
-            "--policy.push_to_hub=false",
-            "--policy.device=cpu",
-            *SMALL,
-            "--steps=3",
-            "--batch_size=4",
-            "--num_workers=0",
-            "--log_freq=1",
-            "--save_freq=3",
-            f"--output_dir={out}",
+            *_train_flags(stage2, out),
         ]
     )
     log = res.stdout + res.stderr
@@ -122,18 +129,7 @@ def test_lerobot_train_data_parallel_over_two_processes(tmp_path):
             "--nproc_per_node=2",
             "-m",
             "lerobot.scripts.lerobot_train",
-            "--policy.type=muvla",
-            "--dataset.repo_id=local/stage2",
-            f"--dataset.root={stage2}",
-            "--policy.push_to_hub=false",
-            "--policy.device=cpu",
-            *SMALL,
-            "--steps=3",
-            "--batch_size=4",
-            "--num_workers=0",
-            "--log_freq=1",
-            "--save_freq=3",
-            f"--output_dir={out}",
+            *_train_flags(stage2, out),
         ]
     )
     log = res.stdout + res.stderr

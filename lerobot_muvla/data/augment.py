@@ -41,7 +41,7 @@ class StopAugmentation:
     frames_after: int  # written, history-only frames included
     stop_frames_after: int
     reachable: bool
-    trained_frames_after: int = -1  # frames_after minus the history-only frames
+    trained_frames_after: int  # frames_after minus the history-only frames
 
     @property
     def history_only_frames(self) -> int:

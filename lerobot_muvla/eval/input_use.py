@@ -130,13 +130,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    for path, what in (
-        (Path(args.checkpoint) / "config.json", "--checkpoint"),
-        (Path(args.dataset) / "meta" / "info.json", "--dataset"),
-    ):
-        if not path.is_file():
-            print(f"input_use: {what} {path.parent} has no {path.name}", file=sys.stderr)
-            return 2
+    from lerobot_muvla.eval.run import missing_input
+
+    if missing_input("input_use", args.checkpoint, args.dataset):
+        return 2
     if args.samples < 2:
         print(f"input_use: --samples must be >= 2, got {args.samples}", file=sys.stderr)
         return 2

@@ -154,15 +154,11 @@ def main(argv: list[str] | None = None) -> int:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     import lerobot_muvla.lerobot_plugin  # noqa: F401
+    from lerobot_muvla.eval.run import missing_input
     from lerobot_muvla.modeling_muvla import MUVLAPolicy
 
-    for path, what in (
-        (Path(args.checkpoint) / "config.json", "--checkpoint"),
-        (Path(args.dataset) / "meta" / "info.json", "--dataset"),
-    ):
-        if not path.is_file():
-            print(f"map_understanding: {what} {path.parent} has no {path.name}", file=sys.stderr)
-            return 2
+    if missing_input("map_understanding", args.checkpoint, args.dataset):
+        return 2
     policy = MUVLAPolicy.from_pretrained(args.checkpoint)
     dataset = LeRobotDataset(f"local/{Path(args.dataset).name}", root=args.dataset)
     if "text.facts" not in dataset.features:

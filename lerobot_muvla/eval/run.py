@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -58,3 +59,16 @@ def write_rows(out_dir: str | os.PathLike, rows: Iterable[dict], summary: dict) 
         with os.fdopen(fd, "w") as f:
             f.write(text)
         os.replace(tmp, out / name)
+
+
+def missing_input(prog: str, checkpoint: str, dataset: str) -> bool:
+    """For the diagnostics CLIs: print which of --checkpoint / --dataset lacks its config.json /
+    meta/info.json and return True, or return False when both are there."""
+    for path, what in (
+        (Path(checkpoint) / "config.json", "--checkpoint"),
+        (Path(dataset) / "meta" / "info.json", "--dataset"),
+    ):
+        if not path.is_file():
+            print(f"{prog}: {what} {path.parent} has no {path.name}", file=sys.stderr)
+            return True
+    return False
