@@ -110,6 +110,7 @@ class MUVLAPolicy(PreTrainedPolicy):
 
         self._frames: deque[Tensor] = deque(maxlen=self.config.n_history + 1)
         self._action_queue: deque[Tensor] = deque(maxlen=self.config.chunk_size)
+        self._last_action: Tensor | None = None  # the decoder's first guess for the next chunk
         signal_new_episode()
 
     @classmethod
@@ -384,7 +385,7 @@ class MUVLAPolicy(PreTrainedPolicy):
     def action_logits(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor | None]:
         """Teacher-forced chunk logits (B, K, A), the target ids (B, K) and their pad mask for a
         training-style batch: diagnostics (eval/input_use.py), no loss, no caches."""
-        self.eval()
+        self._ensure_eval()
         actions, pad = self._action_targets(batch)
         inputs = self._model_inputs(batch)
         return self.model.forward_actions(**inputs, actions=actions, action_pad=pad)["logits"], actions, pad
@@ -392,7 +393,7 @@ class MUVLAPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def predict_rtg(self, batch: dict[str, Tensor]) -> Tensor:
         """The reward head's RTG estimate (B,) for a training-style batch: diagnostics only."""
-        self.eval()
+        self._ensure_eval()
         return self.model.predict_rtg(**self._model_inputs(batch))
 
     def _auxiliary_text_loss(self, batch: dict, inputs: dict) -> dict | None:
@@ -420,6 +421,12 @@ class MUVLAPolicy(PreTrainedPolicy):
         )
 
     # ------------------------------------------------------------------ inference
+    def _ensure_eval(self) -> None:
+        """Switch to eval mode if needed: ``nn.Module.eval()`` walks every submodule (~2-3 ms here),
+        too much to pay on each env step."""
+        if self.training:
+            self.eval()
+
     def _inference_inputs(self, batch: dict) -> dict:
         """Network inputs from the current frame and the policy's own history, as E_obs tokens:
         each frame was encoded once when it arrived (E_obs is frozen), not once per decision."""
@@ -455,7 +462,7 @@ class MUVLAPolicy(PreTrainedPolicy):
     def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:
         """(B, chunk_size, 1) float action ids (greedy unless action_temperature > 0). With a history batch (B, n+1, 3, H, W) it
         uses that history; otherwise the current frame and the policy's own history."""
-        self.eval()
+        self._ensure_eval()
         if batch[RGB_KEY].ndim == 5:
             inputs = self._model_inputs(batch)
         else:
@@ -467,15 +474,19 @@ class MUVLAPolicy(PreTrainedPolicy):
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor]) -> Tensor:
         """One action per env, (B, 1) float id; a new chunk every n_action_steps calls."""
-        self.eval()
+        self._ensure_eval()
         self._push_frame(batch)
         if not self._action_queue:
+            last = self._last_action
             chunk = self.model.generate_actions(  # (B, K)
-                **self._inference_inputs(batch), temperature=self.config.action_temperature
+                **self._inference_inputs(batch),
+                temperature=self.config.action_temperature,
+                guess=last if last is not None and last.shape[0] == batch[RGB_KEY].shape[0] else None,
             )
             for i in range(self.config.n_action_steps):
                 self._action_queue.append(chunk[:, i])
-        return self._action_queue.popleft().float().unsqueeze(-1)
+        self._last_action = self._action_queue.popleft()
+        return self._last_action.float().unsqueeze(-1)
 
     # ------------------------------------------------------------------ hub
     def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):

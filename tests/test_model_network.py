@@ -102,6 +102,23 @@ def test_a_repeated_action_chunk_decodes_in_two_llm_calls():
     assert len(calls) == 2
 
 
+def test_a_chunk_repeating_the_guess_decodes_in_one_llm_call():
+    net = tiny_network().eval()
+    batch = random_batch(net.cfg, 3)
+    calls = _count_llm_calls(net)
+    with torch.no_grad():
+        net.action_head.out.bias.copy_(torch.tensor([0.0, 30.0, 0.0, 0.0]))  # always move_forward
+    assert net.generate_actions(**batch).tolist() == [[1, 1, 1, 1]] * 3  # the default guess
+    assert len(calls) == 1
+    with torch.no_grad():
+        net.action_head.out.bias.copy_(torch.tensor([0.0, 0.0, 30.0, 0.0]))  # always turn_left
+    calls.clear()
+    assert net.generate_actions(**batch, guess=torch.full((3,), 2)).tolist() == [[2, 2, 2, 2]] * 3
+    assert len(calls) == 1
+    with pytest.raises(ValueError, match="guess"):
+        net.generate_actions(**batch, guess=torch.full((2,), 2))
+
+
 def test_padded_history_frames_do_not_matter():
     net = tiny_network().eval()
     batch = random_batch(net.cfg, 2)  # sample 0: no history; sample 1: only t-1
@@ -385,10 +402,12 @@ def test_plain_and_speculative_greedy_decoding_agree():
         out["loss"].backward()
         opt.step()
     net.eval()
-    fast, fast_logits = net.generate_actions(**batch, return_logits=True)
     plain, plain_logits = net.generate_actions(**batch, return_logits=True, speculate=False)
-    assert torch.equal(fast, actions) and torch.equal(plain, actions)
-    assert torch.allclose(fast_logits, plain_logits, atol=1e-5)
+    assert torch.equal(plain, actions)
+    for guess in (None, *(torch.full((4,), a) for a in range(4)), torch.tensor([0, 1, 3, 2])):
+        fast, fast_logits = net.generate_actions(**batch, return_logits=True, guess=guess)
+        assert torch.equal(fast, actions)
+        assert torch.allclose(fast_logits, plain_logits, atol=1e-5)
 
 
 def test_choose_actions_greedy_and_sampled():
@@ -425,3 +444,18 @@ def test_sampled_speculative_decoding_draws_from_the_sequential_distribution():
     }
     assert (joint[False] > 0.02).sum() >= 3  # a spread-out distribution, not one chunk
     assert (joint[True] - joint[False]).abs().max() < 0.04
+
+    # One sample at a time, so that the prefix call's guessed inputs are kept whenever the draws
+    # match them (in a batch every sample must match): a_0 = 3 is drawn ~80 % of the time, and then
+    # a_1 is read at the guessed position of the prefix call.
+    m = 600
+    torch.manual_seed(8)
+    single = {k: v[:1] for k, v in batch.items()}
+    draws = torch.cat(
+        [net.generate_actions(**single, temperature=1.0, guess=torch.tensor([3])) for _ in range(m)]
+    )
+    first_call = torch.bincount(
+        draws[:, 0] * 64 + draws[:, 1] * 16 + draws[:, 2] * 4 + draws[:, 3], minlength=256
+    ).float() / m
+    assert (draws[:, 0] == 3).float().mean() > 0.6
+    assert (first_call - joint[False]).abs().max() < 0.06

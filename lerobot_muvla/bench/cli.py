@@ -34,7 +34,7 @@ def _data(args) -> dict:
 def _policy(args) -> dict:
     from lerobot_muvla.bench.policy_bench import run_policy_benchmark
 
-    return run_policy_benchmark(seconds=args.seconds)
+    return run_policy_benchmark(seconds=args.seconds, checkpoint=args.checkpoint)
 
 
 SUBCOMMANDS = {
@@ -59,6 +59,12 @@ def build_parser() -> argparse.ArgumentParser:
         sp = sub.add_parser(name, help=help_text)
         sp.add_argument("--json", action="store_true", help="print only the JSON result")
         sp.add_argument("--seconds", type=float, default=3.0, help="time per timed section")
+        if name == "policy":
+            sp.add_argument(
+                "--checkpoint",
+                default=None,
+                help="time a trained policy's decisions (pretrained_model folder) instead of the default config's",
+            )
     return p
 
 

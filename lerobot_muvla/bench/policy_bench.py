@@ -9,7 +9,8 @@ map every step). train_samples_per_s: stage-2 ``policy.forward`` (BC + auxiliary
 datasets' shapes (data loading excluded), with the frozen-encoder caches warm (the batch carries
 dataset indices seen before, as every epoch after the first does); train_samples_per_s_uncached
 without them (the first epoch, or feature_cache_mb=0). Load average and threads are reported with the numbers:
-the development machine is shared.
+the development machine is shared. llm_calls_per_decision: how often the chunk decoder ran the LLM
+(1 when the chunk repeats the action taken last, see MUVLANetwork.generate_actions).
 """
 
 from __future__ import annotations
@@ -68,14 +69,11 @@ def _train_batch(cfg, b: int):
     }
 
 
-def run_policy_benchmark(seconds: float = 3.0, batch_size: int = 32) -> dict:
-    import torch
+def _default_policy():
     from lerobot.configs import FeatureType, PolicyFeature
 
-    import lerobot_muvla.lerobot_plugin  # noqa: F401
     from lerobot_muvla.configuration_muvla import MAP_KEY, RGB_KEY, STATE_KEY, MUVLAConfig
     from lerobot_muvla.modeling_muvla import MUVLAPolicy
-    from lerobot_muvla.processor_muvla import make_muvla_pre_post_processors
 
     cfg = MUVLAConfig(
         device="cpu",
@@ -86,8 +84,22 @@ def run_policy_benchmark(seconds: float = 3.0, batch_size: int = 32) -> dict:
         },
         output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(1,))},
     )
+    return MUVLAPolicy(cfg)
+
+
+def run_policy_benchmark(seconds: float = 3.0, batch_size: int = 32, checkpoint: str | None = None) -> dict:
+    """With ``checkpoint`` (a pretrained_model folder) the trained policy's decisions are timed
+    instead of the untrained default's (its chunks, hence LLM calls per decision, are real ones);
+    training speed is then not measured."""
+    import torch
+
+    import lerobot_muvla.lerobot_plugin  # noqa: F401
+    from lerobot_muvla.modeling_muvla import MUVLAPolicy
+    from lerobot_muvla.processor_muvla import make_muvla_pre_post_processors
+
     torch.manual_seed(0)
-    policy = MUVLAPolicy(cfg)
+    policy = _default_policy() if checkpoint is None else MUVLAPolicy.from_pretrained(checkpoint)
+    cfg = policy.config
     pre, post = make_muvla_pre_post_processors(cfg)
     frames, task = _env_frames(40)
 
@@ -100,6 +112,8 @@ def run_policy_benchmark(seconds: float = 3.0, batch_size: int = 32) -> dict:
     policy.reset()
     for obs in frames[:5]:
         decide(obs)
+    llm_calls: list = []
+    hook = policy.model.llm.base_model.register_forward_pre_hook(lambda *_a, **_k: llm_calls.append(1))
     wall = []
     deadline = time.perf_counter() + seconds
     i = 0
@@ -108,7 +122,13 @@ def run_policy_benchmark(seconds: float = 3.0, batch_size: int = 32) -> dict:
         decide(frames[i % len(frames)])
         wall.append(time.perf_counter() - t)
         i += 1
+    hook.remove()
     infer_ms = statistics.median(wall) * 1000
+    timing = {
+        "infer_ms": round(infer_ms, 2),
+        "llm_calls_per_decision": round(len(llm_calls) / len(wall), 2),
+        "checkpoint": checkpoint,
+    }
 
     policy.reset()
     t = time.perf_counter()
@@ -116,6 +136,17 @@ def run_policy_benchmark(seconds: float = 3.0, batch_size: int = 32) -> dict:
         with torch.inference_mode():
             post(policy.select_action(pre({**obs, "task": [task]})))
     step_ms = (time.perf_counter() - t) / len(frames) * 1000
+    timing["step_ms"] = round(step_ms, 2)
+    counts = policy.model.parameter_counts()
+    timing.update(
+        n_action_steps=cfg.n_action_steps,
+        n_params=sum(counts.values()),
+        params=counts,
+        threads=torch.get_num_threads(),
+        load_average_1min=round(os.getloadavg()[0], 2),
+    )
+    if checkpoint is not None:
+        return timing
 
     policy.train()
     optimizer = cfg.get_optimizer_preset().build(policy.get_optim_params())
@@ -141,18 +172,12 @@ def run_policy_benchmark(seconds: float = 3.0, batch_size: int = 32) -> dict:
     uncached = timed(4)
     batch["index"] = torch.arange(1000, 1000 + batch_size)  # frames the caches keep after step 1
     cached = timed(4)
-    counts = policy.model.parameter_counts()
     return {
-        "infer_ms": round(infer_ms, 2),
-        "step_ms": round(step_ms, 2),
-        "n_action_steps": cfg.n_action_steps,
+        **timing,
         "train_samples_per_s": round(cached, 1),
         "train_samples_per_s_uncached": round(uncached, 1),
         "train_batch_size": batch_size,
         "text_loss_fraction": cfg.text_loss_fraction,
-        "n_params": sum(counts.values()),
         "n_trainable_params": sum(p.numel() for p in policy.get_optim_params()),
-        "params": counts,
-        "threads": torch.get_num_threads(),
         "load_average_1min": round(os.getloadavg()[0], 2),
     }

@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from lerobot_muvla.constants import ACTION_STOP, NUM_ACTIONS
+from lerobot_muvla.constants import ACTION_MOVE_FORWARD, ACTION_STOP, NUM_ACTIONS
 from lerobot_muvla.model.backbone import build_llm, decoder_forward, embed_tokens, llm_hidden_size, lm_logits
 from lerobot_muvla.model.fusion import MapObservationFusion
 from lerobot_muvla.model.heads import ActionHead, RewardHead
@@ -466,11 +466,16 @@ class MUVLANetwork(nn.Module):
             out["rtg"] = self.reward_head(pooled)
         return out
 
-    def _decision_prefix(self, rgb_history, history_pad, rgb, map_image, instruction_ids, instruction_mask):
-        """[bos, multimodal, instruction, start step], padding on the left (every sample ends together)."""
+    def _decision_prefix(
+        self, rgb_history, history_pad, rgb, map_image, instruction_ids, instruction_mask, guesses=None
+    ):
+        """[bos, multimodal, instruction, start step (, guessed action inputs)], padding on the left
+        (every sample ends together)."""
         mm = self.multimodal_tokens(map_image, rgb_history, history_pad, rgb)
         segments = self._prefix_segments(mm, instruction_ids, instruction_mask, "instruction_ids")
         segments.append((self.action_head.start_inputs(mm.shape[0], mm.device), None))
+        if guesses is not None:
+            segments.append((self.action_head.embed(guesses), None))
         return pack_segments(segments, align="right")
 
     @torch.inference_mode()
@@ -485,38 +490,57 @@ class MUVLANetwork(nn.Module):
         return_logits: bool = False,
         speculate: bool = True,
         temperature: float = 0.0,
+        guess: torch.Tensor | None = None,
     ):
         """Decoding of the next chunk: (B, K) long [, logits (B, K, A)]; greedy unless
         ``temperature`` > 0 (see choose_actions).
 
-        Exact greedy, with fewer LLM calls than one per step: after the prefix call gives a_0, each
-        call feeds the last decided action followed by guesses that it repeats (navigation chunks
-        mostly do: "forward, forward, forward"), reads every position's logits, and keeps the steps
-        whose guessed inputs turned out right; the KV cache is cropped back before the next call.
-        A chunk that repeats one action costs 2 LLM calls, the worst case K, as plain decoding
-        (``speculate=False``: one step per call). Both give the same actions. With sampling the
-        same holds in distribution: a position's draw is kept only if every guessed input before it
-        equals the action drawn there, so it was drawn from the right conditional.
+        Exact greedy, with fewer LLM calls than one per step. Each LLM call reads the logits of
+        several steps at once, their inputs being guesses that one action repeats (navigation
+        chunks mostly do: "forward, forward, forward"), and keeps the steps whose guessed inputs
+        turned out right; the KV cache is cropped back before the next call. The prefix call
+        already carries K-1 guessed inputs, all ``guess`` (B,) (default: move_forward; the policy
+        passes the action it took last); later calls feed the last decided action and repeat it.
+        A chunk of K repeats of ``guess`` costs 1 LLM call, a chunk that repeats another action 2,
+        the worst case K, as plain decoding (``speculate=False``: one step per call, no guesses).
+        All give the same actions. With sampling the same holds in distribution: a position's draw
+        is kept only if every guessed input before it equals the action drawn there, so it was
+        drawn from the right conditional.
         """
         head, k = self.action_head, self.cfg.chunk_size
+        b = instruction_ids.shape[0]
+        n_guess = k - 1 if speculate else 0
+        guesses = None
+        if n_guess:
+            if guess is None:
+                guess = torch.full((b,), ACTION_MOVE_FORWARD, dtype=torch.long, device=instruction_ids.device)
+            elif guess.shape != (b,):
+                raise ValueError(f"guess: expected shape ({b},), got {tuple(guess.shape)}")
+            guesses = guess.long()[:, None].expand(b, n_guess)
         seq = self._decision_prefix(
-            rgb_history, history_pad, rgb, map_image, instruction_ids, instruction_mask
+            rgb_history, history_pad, rgb, map_image, instruction_ids, instruction_mask, guesses
         )
         hidden, cache = decoder_forward(
             self.llm, seq.embeds, seq.attention_mask, seq.position_ids, use_cache=True
         )
-        b, prefix_len = seq.valid.shape
-        first = head(hidden[:, -1])
-        logits = first.new_empty(b, k, first.shape[-1])
-        actions = torch.empty(b, k, dtype=torch.long, device=first.device)
-        logits[:, 0], actions[:, 0] = first, choose_actions(first, temperature)
-        done = 1  # a_0 .. a_{done-1} are decided for every sample
+        prefix_len = seq.valid.shape[1] - n_guess  # up to and including the start step
+        prefix_valid = seq.valid[:, :prefix_len]
+        start_position = seq.position_ids[:, prefix_len - 1 : prefix_len]
+        step_logits = head(hidden[:, prefix_len - 1 :])  # (B, 1 + n_guess, A)
+        predicted = choose_actions(step_logits, temperature)
+        accepted = 1
+        while accepted <= n_guess and bool((predicted[:, accepted - 1] == guesses[:, accepted - 1]).all()):
+            accepted += 1
+        logits = step_logits.new_empty(b, k, step_logits.shape[-1])
+        actions = torch.empty(b, k, dtype=torch.long, device=step_logits.device)
+        logits[:, :accepted], actions[:, :accepted] = step_logits[:, :accepted], predicted[:, :accepted]
+        done = accepted  # a_0 .. a_{done-1} are decided for every sample
         while done < k:
             n_new = k - done if speculate else 1
             inputs = actions[:, done - 1 : done].expand(b, n_new)  # [a_{done-1}, guess, guess, ...]
             cache.crop(prefix_len + done - 1)  # keep only the inputs of decided steps
-            valid = torch.cat([seq.valid, seq.valid.new_ones(b, done - 1 + n_new)], dim=1)
-            positions = seq.position_ids[:, -1:] + done + torch.arange(n_new, device=first.device)
+            valid = torch.cat([prefix_valid, prefix_valid.new_ones(b, done - 1 + n_new)], dim=1)
+            positions = start_position + done + torch.arange(n_new, device=actions.device)
             mask = None if bool(valid.all()) else valid.long()
             hidden, cache = decoder_forward(
                 self.llm, head.embed(inputs), mask, positions, cache, use_cache=True
