@@ -5,7 +5,16 @@ from __future__ import annotations
 
 import pytest
 
-from lerobot_muvla.eval.map_understanding import CONDITIONS, evaluate, score, stated_facts, truth_facts
+from lerobot_muvla.eval.map_understanding import (
+    CONDITIONS,
+    _frame_counts,
+    evaluate,
+    f1_difference,
+    prior_facts,
+    score,
+    stated_facts,
+    truth_facts,
+)
 
 
 def test_score_by_hand():
@@ -21,6 +30,21 @@ def test_score_by_hand():
     assert s["facts_stated_per_frame"] == 1.0
     with pytest.raises(ValueError, match="stated fact sets"):
         score(stated, truth[:1])
+
+
+def test_prior_control_and_bootstrap_difference_by_hand():
+    chair, bed, sofa = ("chair", "ahead", "about 1 m"), ("bed", "left", "about 2 m"), ("sofa", "right", "far")
+    truth = [{chair, bed}, {chair}, {chair, sofa}, {chair}]
+    prior, n = prior_facts(truth)
+    # chair alone: F1 = 2*4/(4+6) = 0.8; chair + bed: 2*5/(8+6) = 0.714; so one fact is best
+    assert (prior, n) == ({chair}, 1)
+    exact = _frame_counts(truth, truth)
+    assert exact.tolist() == [[2, 2, 2], [1, 1, 1], [2, 2, 2], [1, 1, 1]]
+    d = f1_difference(exact, _frame_counts([prior] * 4, truth), n_boot=500)
+    assert d["fact_f1_difference"] == pytest.approx(0.2)
+    assert d["ci95_low"] <= 0.2 <= d["ci95_high"] and d["ci95_low"] >= 0.0
+    same = f1_difference(exact, exact, n_boot=200)
+    assert same == {"fact_f1_difference": 0.0, "ci95_low": 0.0, "ci95_high": 0.0}
 
 
 def test_a_generation_cut_off_in_its_object_list_is_scored_on_its_complete_items():
@@ -58,7 +82,9 @@ def test_evaluate_runs_all_conditions_on_the_fixture(stage1):
     torch.manual_seed(0)
     policy = tiny_policy(stage="map_understanding")
     result = evaluate(policy, stage1, n_frames=6, batch_size=4, max_new_tokens=8, progress=False)
-    assert result["n_frames"] == 6 and set(result["conditions"]) == set(CONDITIONS)
+    assert result["n_frames"] == 6 and set(result["conditions"]) == {*CONDITIONS, "prior"}
+    assert set(result["difference"]) == {"map - shuffled", "map - blank", "map - prior"}
+    assert result["prior_n_facts"] >= 1 and result["conditions"]["prior"]["fact_f1"] > 0
     for s in result["conditions"].values():
         assert all(0.0 <= s[k] <= 1.0 for k in ("fact_precision", "fact_recall", "fact_f1", "category_f1"))
     assert result["examples"] and "Objects:" in result["examples"][0]["truth"]

@@ -5,8 +5,12 @@ description D_t from the map image (greedy, prompt = the instruction, as in trai
 "Objects: ..." sentence is parsed back into (category, direction, distance bucket) facts
 (``mapping.describe.parse_object_facts``) and compared with the frame's ground-truth MapFacts
 (``text.facts``). Two controls separate map reading from a learnt text prior: the same model given
-the map of another frame (``shuffled``), and given an empty map image (``blank``). A model that
-reads the map scores far higher on the true map than on either control.
+the map of another frame (``shuffled``), and given an empty map image (``blank``). A third, the
+``prior``, uses no model at all: every frame gets the same n most frequent true facts of the scored
+frames, n chosen for the best F1 (an optimistic no-map predictor: it knows the scored frames'
+fact frequencies). A model that reads the map scores far higher on the true map than on every
+control; ``difference`` gives the true map's F1 minus each control's, with a 95 % bootstrap
+interval over frames.
 
     python -m lerobot_muvla.eval.map_understanding --checkpoint CKPT --dataset DATA/stage1 --frames 200 --json
 """
@@ -72,6 +76,46 @@ def score(stated: list[set[Fact]], truth: list[set[Fact]]) -> dict[str, float]:
     }
 
 
+def _frame_counts(stated: list[set[Fact]], truth: list[set[Fact]]) -> np.ndarray:
+    """(n_frames, 3): true positives, facts stated, true facts per frame (micro F1's ingredients)."""
+    return np.array([(len(s & t), len(s), len(t)) for s, t in zip(stated, truth, strict=True)], dtype=float)
+
+
+def _micro_f1(counts: np.ndarray) -> np.ndarray:
+    """Micro F1 of (..., n_frames, 3) counts -> (...)."""
+    tp, n_s, n_t = np.moveaxis(counts.sum(axis=-2), -1, 0)
+    return np.where(n_s + n_t > 0, 2 * tp / np.maximum(n_s + n_t, 1), 0.0)
+
+
+def f1_difference(a: np.ndarray, b: np.ndarray, n_boot: int = 2000, seed: int = 0) -> dict[str, float]:
+    """Fact F1 of condition a minus condition b on the same frames, with a 95 % paired bootstrap
+    interval (frames resampled with replacement)."""
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(a), size=(n_boot, len(a)))
+    diffs = _micro_f1(a[idx]) - _micro_f1(b[idx])
+    lo, hi = np.percentile(diffs, [2.5, 97.5])
+    return {
+        "fact_f1_difference": round(float(_micro_f1(a) - _micro_f1(b)), 4),
+        "ci95_low": round(float(lo), 4),
+        "ci95_high": round(float(hi), 4),
+    }
+
+
+def prior_facts(truth: list[set[Fact]], max_n: int = 12) -> tuple[set[Fact], int]:
+    """The no-map control: the n most frequent facts of ``truth`` stated for every frame, with the
+    n (1..max_n) of best micro F1."""
+    from collections import Counter
+
+    ranked = [f for f, _ in Counter(f for t in truth for f in t).most_common(max_n)]
+    if not ranked:
+        return set(), 0
+    best = max(
+        range(1, len(ranked) + 1),
+        key=lambda n: float(_micro_f1(_frame_counts([set(ranked[:n])] * len(truth), truth))),
+    )
+    return set(ranked[:best]), best
+
+
 def _frames(dataset, n: int, seed: int) -> list[int]:
     """n frame indices with at least one mapped object (spread over the dataset), sorted."""
     facts = dataset.hf_dataset["text.facts"]
@@ -126,9 +170,16 @@ def evaluate(
                     {"truth": chunk[0]["text.description"], "generated": decode_text(tokenizer, out[0])}
                 )
         truth += [truth_facts(it["text.facts"]) for it in chunk]
+    prior, n_prior = prior_facts(truth)
+    stated["prior"] = [prior] * len(truth)
+    counts = {c: _frame_counts(stated[c], truth) for c in stated}
     return {
         "n_frames": len(indices),
-        "conditions": {c: score(stated[c], truth) for c in CONDITIONS},
+        "conditions": {c: score(stated[c], truth) for c in stated},
+        "prior_n_facts": n_prior,
+        "difference": {
+            f"map - {c}": f1_difference(counts["map"], counts[c], seed=seed) for c in stated if c != "map"
+        },
         "examples": examples,
     }
 
@@ -176,6 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.json:
         for cond, s in result["conditions"].items():
             print(f"{cond:9s} " + "  ".join(f"{k} {v}" for k, v in s.items()))
+        for name, d in result["difference"].items():
+            print(f"{name:16s} fact F1 {d['fact_f1_difference']:+.4f} (95 % CI {d['ci95_low']:+.4f} .. {d['ci95_high']:+.4f})")
     print(json.dumps(result))
     return 0
 
