@@ -3,8 +3,9 @@
     python -m lerobot_muvla.model.timing [--batch-size 32] [--threads N]
 
 infer_ms: one decision (batch 1: encoders, Q-Former, fusion, LLM, greedy chunk of 4 actions),
-median. The untrained network repeats one action, which decodes in 2 LLM calls (the common case for
-navigation chunks); infer_ms_worst_case forces one LLM call per action (4). train_samples_per_s:
+median. The untrained network repeats one action; guessed right (the policy guesses the action it
+took last) that chunk decodes in 1 LLM call (the common case for navigation chunks);
+infer_ms_wrong_guess in 2; infer_ms_worst_case forces one LLM call per action (4). train_samples_per_s:
 stage-2 steps (forward_actions, backward, AdamW), without and with the auxiliary D_t text loss.
 Random weights: speed does not depend on them.
 Also reported: process CPU time (steadier on a shared machine; with --threads 1 it is the
@@ -73,7 +74,9 @@ def measure(batch_size: int = 32, infer_iters: int = 100, train_iters: int = 12)
     tokenizer = load_tokenizer()
     net.eval()
     one = _inputs(1, cfg, tokenizer)
-    infer_s = _median_s(lambda: net.generate_actions(**one), infer_iters, 10)
+    repeated = net.generate_actions(**one)[:, -1]
+    infer_s = _median_s(lambda: net.generate_actions(**one, guess=repeated), infer_iters, 10)
+    wrong_s = _median_s(lambda: net.generate_actions(**one, guess=(repeated + 1) % 4), infer_iters, 10)
     # Worst case: a chunk whose every action differs from the one before costs one LLM call per step.
     worst_s = _median_s(lambda: net.generate_actions(**one, speculate=False), infer_iters, 10)
 
@@ -114,6 +117,7 @@ def measure(batch_size: int = 32, infer_iters: int = 100, train_iters: int = 12)
         "parameters": net.parameter_counts(),
         "infer_ms": round(infer_s[0] * 1000, 2),
         "infer_cpu_ms": round(infer_s[1] * 1000, 2),
+        "infer_ms_wrong_guess": round(wrong_s[0] * 1000, 2),
         "infer_ms_worst_case": round(worst_s[0] * 1000, 2),
         "batch_size": batch_size,
         "train_samples_per_s": round(batch_size / train_s[0], 1),
