@@ -83,6 +83,30 @@ def test_nearby_categories_by_distance_and_radius():
     assert nearby_categories(maps, [frontier], radius_cells=8, max_objects=4) == [("bed",)]
 
 
+def test_category_distances_match_the_reshape_pooling():
+    """The strided max pool over mapped categories only gives the distances the pooling of every
+    category by reshape + max gave (odd window sizes included)."""
+    import cv2
+
+    from lerobot_muvla.agents.l3mvn import _POOL, category_distances
+
+    rng = np.random.default_rng(1)
+    for h, w in [(37, 53), (40, 44), (5, 9)]:
+        maps = (rng.random((15, h, w)) < 0.004).astype(np.uint8)
+        maps[rng.integers(0, 15, 5)] = 0  # some categories absent
+        cells = [np.stack([rng.integers(0, h, 6), rng.integers(0, w, 6)], 1) for _ in range(4)]
+        hh, ww = -(-h // _POOL), -(-w // _POOL)
+        pooled = np.zeros((15, hh * _POOL, ww * _POOL), np.uint8)
+        pooled[:, :h, :w] = maps > 0
+        pooled = pooled.reshape(15, hh, _POOL, ww, _POOL).max(axis=(2, 4))
+        expected = np.full((len(cells), 15), np.inf)
+        for k in (k for k in range(15) if pooled[k].any()):
+            dt = cv2.distanceTransform((pooled[k] == 0).astype(np.uint8), cv2.DIST_L2, 3)
+            for i, fc in enumerate(cells):
+                expected[i, k] = float(dt[fc[:, 0] // _POOL, fc[:, 1] // _POOL].min()) * _POOL
+        assert np.array_equal(category_distances(maps, cells), expected)
+
+
 def test_feed_forward_head_learns_room_priors_from_train_houses(prior):
     from lerobot_muvla.agents.language_head import FeedForwardPrior, fit_logistic, train_room_sets
 

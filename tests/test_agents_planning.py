@@ -7,7 +7,7 @@ import pytest
 
 from lerobot_muvla.agents import planner
 from lerobot_muvla.agents.frontier import extract_frontiers, frontier_mask
-from lerobot_muvla.constants import ACTION_MOVE_FORWARD, ACTION_TURN_LEFT, ACTION_TURN_RIGHT
+from lerobot_muvla.constants import ACTION_MOVE_FORWARD, ACTION_TURN_LEFT, ACTION_TURN_RIGHT, CELL_SIZE
 
 
 def _room_map():
@@ -174,3 +174,78 @@ def test_lattice_search_never_repeats_a_known_blocked_move():
     assert actions is not None and actions[0] != ACTION_MOVE_FORWARD  # turns first
     # The block is of that pose and heading only: from a pose 5 cells on the move is allowed.
     assert lattice_actions(*args, blocked=[(30.5, 15.5, 0.0)])[0] == ACTION_MOVE_FORWARD
+
+
+def test_coarse_all_and_cached_disk_match_their_plain_versions():
+    """The explorer's fast paths (planner.coarse_all, the cached disk) are the plain computations."""
+    rng = np.random.default_rng(3)
+    for h, w, s in [(7, 9, 2), (8, 8, 2), (13, 10, 3), (1, 1, 2)]:
+        mask = rng.random((h, w)) < 0.8
+        hh, ww = -(-h // s), -(-w // s)
+        padded = np.zeros((hh * s, ww * s), bool)
+        padded[:h, :w] = mask
+        assert np.array_equal(planner.coarse_all(mask, s), padded.reshape(hh, s, ww, s).all(axis=(1, 3)))
+    for radius in (0.0, 3.6, 4.6, 0.75 / 0.05):
+        r = math.ceil(radius)
+        yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+        assert np.array_equal(planner.disk(radius), (xx**2 + yy**2) <= radius**2 + 1e-9)
+        assert planner.disk(radius) is planner.disk(radius) and not planner.disk(radius).flags.writeable
+
+
+def _object_target_full_window(agent, goal, trav, field, origin):
+    """The explorer's object target as it was computed before the view points were cropped to the
+    goal's box and shared between planning levels (the reference for the test below)."""
+    import cv2
+    from scipy import ndimage
+
+    from lerobot_muvla.agents.explorer import _grow
+    from lerobot_muvla.agents.layers import filter_visible
+
+    near = cv2.dilate(goal.astype(np.uint8), planner.disk(agent.config.approach_radius_m / CELL_SIZE)) > 0
+    near &= trav
+    if not near.any():
+        return None
+    _, (nearest_r, nearest_c) = ndimage.distance_transform_edt(~goal, return_indices=True)
+    w0, v0 = origin
+    view = agent.view_blockers[w0 : w0 + goal.shape[0], v0 : v0 + goal.shape[1]]
+    blockers = _grow(view, agent.config.blocker_growth_cells)
+    rows, cols = np.nonzero(filter_visible(near, nearest_r, nearest_c, blockers))
+    if agent.blacklist:
+        keep = agent._far_from_blacklist(rows + w0, cols + v0)
+        rows, cols = rows[keep], cols[keep]
+    if len(rows) == 0:
+        return None
+    d = field.at(rows, cols)
+    i = int(np.argmin(d))
+    return None if not np.isfinite(d[i]) else ("object", (int(rows[i]), int(cols[i])))
+
+
+def test_cropped_view_points_choose_the_full_window_object_target():
+    """Random goal cells, walls, view blockers and blacklists: the cropped, level-shared view points
+    give the very target the full-window computation gave, on every planning level."""
+    from lerobot_muvla.agents.explorer import ExplorerAgent, _LazyViewPoints
+
+    rng = np.random.default_rng(0)
+    agent = ExplorerAgent()
+    agent.view_blockers = np.zeros((120, 130), np.uint8)
+    same = 0
+    for trial in range(60):
+        h, w = int(rng.integers(30, 100)), int(rng.integers(30, 110))
+        origin = (int(rng.integers(0, 120 - h + 1)), int(rng.integers(0, 130 - w + 1)))
+        agent.view_blockers[:] = rng.random(agent.view_blockers.shape) < 0.03
+        goal = np.zeros((h, w), bool)
+        for _ in range(int(rng.integers(1, 4))):
+            r, c = int(rng.integers(0, h)), int(rng.integers(0, w))
+            goal[r : r + int(rng.integers(1, 6)), c : c + int(rng.integers(1, 6))] = True
+        obstacle = (rng.random((h, w)) < 0.02).astype(np.uint8)
+        spot = (origin[0] + int(rng.integers(0, h)), origin[1] + int(rng.integers(0, w)))
+        agent.blacklist = [spot] if trial % 2 else []
+        views = _LazyViewPoints(agent, goal, origin)
+        a = (h // 2, w // 2)
+        for radius in (4.6, 3.6, 1.6):
+            trav = planner.traversible_map(obstacle, radius, clear_at=a)
+            field = planner.AgentField(trav, a, 2)
+            expected = _object_target_full_window(agent, goal, trav, field, origin)
+            assert agent._object_target(views, trav, field) == expected
+            same += expected is not None
+    assert same > 50  # most cases have a target to agree on

@@ -230,6 +230,8 @@ class ExplorerAgent(RecoveryMixin):
         r0, r1 = max(int(r) - radius, 0), min(int(r) + radius + 1, m)
         c0, c1 = max(int(c) - radius, 0), min(int(c) + radius + 1, m)
         goal = self.goal_map[r0:r1, c0:c1] | self.mapper.map[0, CH_CATEGORY0 + self.goal_index, r0:r1, c0:c1]
+        if not goal.any():
+            return math.inf  # what nearest_visible says of no goal cell, without growing blockers
         blockers = _grow(self.view_blockers[r0:r1, c0:c1], self.config.blocker_growth_cells)
         return nearest_visible(np.ascontiguousarray(goal), blockers, r - r0, c - c0, radius) * CELL_SIZE
 
@@ -266,6 +268,7 @@ class ExplorerAgent(RecoveryMixin):
         goal = (grid[CH_CATEGORY0 + self.goal_index, w0:w1, v0:v1] | self.goal_map[w0:w1, v0:v1]) > 0
         agent = (int(r) - w0, int(c) - v0)
         choice, sealed = None, True
+        views = _LazyViewPoints(self, goal, (w0, v0)) if goal.any() else None
         for radius_m, with_marks in self._planning_levels():
             radius = radius_m / CELL_SIZE
             obstacle = marked if with_marks else mapped
@@ -276,8 +279,8 @@ class ExplorerAgent(RecoveryMixin):
             sealed = field.reachable_area < 2 * int(planner.disk(radius).sum())
             if sealed:
                 continue
-            if goal.any():
-                choice = self._object_target(goal, trav, field, (w0, v0))
+            if views is not None:
+                choice = self._object_target(views, trav, field)
             if choice is None:
                 choice = self._frontier_target(explored, obstacle, trav, field, (w0, w1, v0, v1), agent)
             if choice is not None:
@@ -311,21 +314,10 @@ class ExplorerAgent(RecoveryMixin):
             ok &= (rows - br) ** 2 + (cols - bc) ** 2 > rad2
         return ok
 
-    def _object_target(self, goal, trav, field, origin) -> tuple[str, tuple[int, int]] | None:
-        """The reachable traversable cell nearest the agent within approach_radius_m of a goal cell."""
-        near = cv2.dilate(goal.astype(np.uint8), planner.disk(self.config.approach_radius_m / CELL_SIZE)) > 0
-        near &= trav
-        if not near.any():
-            return None
-        # Only cells that see their nearest goal cell count (ObjectNav's view-point rule).
-        _, (nearest_r, nearest_c) = ndimage.distance_transform_edt(~goal, return_indices=True)
-        w0, v0 = origin
-        view = self.view_blockers[w0 : w0 + goal.shape[0], v0 : v0 + goal.shape[1]]
-        blockers = _grow(view, self.config.blocker_growth_cells)
-        rows, cols = np.nonzero(filter_visible(near, nearest_r, nearest_c, blockers))
-        if self.blacklist:
-            keep = self._far_from_blacklist(rows + origin[0], cols + origin[1])
-            rows, cols = rows[keep], cols[keep]
+    def _object_target(self, views: _LazyViewPoints, trav, field) -> tuple[str, tuple[int, int]] | None:
+        """The reachable traversable cell nearest the agent within approach_radius_m of a goal cell
+        (and seeing it: ObjectNav's view-point rule, see _view_points)."""
+        rows, cols = views.on(trav)
         if len(rows) == 0:
             return None
         d = field.at(rows, cols)
@@ -333,6 +325,42 @@ class ExplorerAgent(RecoveryMixin):
         if not np.isfinite(d[i]):
             return None
         return "object", (int(rows[i]), int(cols[i]))
+
+    def _view_points(
+        self, goal: np.ndarray, origin: tuple[int, int]
+    ) -> tuple[np.ndarray, tuple[int, int, int, int]]:
+        """The cells within approach_radius_m of a goal cell of the window that see their nearest
+        goal cell, not near a blacklisted target: (mask, its box (r0, r1, c0, c1) in the window).
+
+        None of it depends on the planning level (filter_visible is per cell, so it commutes with
+        the traversability mask applied after), so a replan computes it once, and only on the goal
+        cells' bounding box padded by the approach radius: no cell farther can be near, and the
+        nearest-goal indices there are the window's (the feature transform only sees goal cells,
+        all inside the box; tests/test_agents_planning.py holds it to the full-window version).
+        """
+        kernel = planner.disk(self.config.approach_radius_m / CELL_SIZE)
+        pad = kernel.shape[0] // 2
+        h, w = goal.shape
+        rows, cols = np.flatnonzero(goal.any(1)), np.flatnonzero(goal.any(0))
+        r0, r1 = max(int(rows[0]) - pad, 0), min(int(rows[-1]) + 1 + pad, h)
+        c0, c1 = max(int(cols[0]) - pad, 0), min(int(cols[-1]) + 1 + pad, w)
+        sub = np.ascontiguousarray(goal[r0:r1, c0:c1])
+        near = cv2.dilate(sub.astype(np.uint8), kernel) > 0
+        nearest_r, nearest_c = ndimage.distance_transform_edt(
+            ~sub, return_distances=False, return_indices=True
+        )
+        # Blockers grown inside the window as before: grow a box one margin larger, then cut.
+        g = self.config.blocker_growth_cells
+        w0, v0 = origin
+        b0, b1, e0, e1 = max(r0 - g, 0), min(r1 + g, h), max(c0 - g, 0), min(c1 + g, w)
+        grown = _grow(self.view_blockers[w0 + b0 : w0 + b1, v0 + e0 : v0 + e1], g)
+        blockers = np.ascontiguousarray(grown[r0 - b0 : r1 - b0, c0 - e0 : c1 - e0])
+        visible = filter_visible(near, nearest_r, nearest_c, blockers)
+        if self.blacklist:
+            rr, cc = np.nonzero(visible)
+            keep = self._far_from_blacklist(rr + (w0 + r0), cc + (v0 + c0))
+            visible[rr[~keep], cc[~keep]] = False
+        return visible, (r0, r1, c0, c1)
 
     def _frontier_target(self, explored, obstacle, trav, field, window, agent):
         origin = (window[0], window[2])
@@ -410,6 +438,24 @@ class ExplorerAgent(RecoveryMixin):
         if blocked:  # a forward move from here was blocked: never retry it (recovery.py)
             return self._steer_unblocked(tr - r, tc - c, yaw, blocked)
         return planner.steer(tr - r, tc - c, yaw, math.radians(cfg.heading_tolerance_deg))
+
+
+class _LazyViewPoints:
+    """A replan's view points (ExplorerAgent._view_points), computed on first use: the first
+    planning level that is not sealed asks for them, sealed ones never do."""
+
+    def __init__(self, agent: ExplorerAgent, goal: np.ndarray, origin: tuple[int, int]):
+        self._agent, self._goal, self._origin = agent, goal, origin
+        self._result: tuple[np.ndarray, tuple[int, int, int, int]] | None = None
+
+    def on(self, trav: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) in window coordinates, row-major as np.nonzero of the window would give,
+        of the view points that are traversable in trav (window-sized)."""
+        if self._result is None:
+            self._result = self._agent._view_points(self._goal, self._origin)
+        visible, (r0, r1, c0, c1) = self._result
+        rows, cols = np.nonzero(visible & trav[r0:r1, c0:c1])
+        return rows + r0, cols + c0
 
 
 def _grow(blockers: np.ndarray, cells: int) -> np.ndarray:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from lerobot_muvla.agents import planner
 from lerobot_muvla.agents.base import register_agent
 from lerobot_muvla.agents.explorer import ExplorerAgent, ExplorerConfig
 from lerobot_muvla.agents.language import LanguagePrior
@@ -64,15 +65,13 @@ def shared_prior(paradigm: str = "feed_forward"):
 def category_distances(category_maps: np.ndarray, frontier_cells: list[np.ndarray]) -> np.ndarray:
     """(n_frontiers, C) distance in cells from each frontier to the nearest cell of each category
     (C, h, w maps), on 20 cm cells; inf where a category is not mapped."""
-    c, h, w = category_maps.shape
-    hh, ww = -(-h // _POOL), -(-w // _POOL)
-    pooled = np.zeros((c, hh * _POOL, ww * _POOL), np.uint8)
-    pooled[:, :h, :w] = category_maps > 0
-    pooled = pooled.reshape(c, hh, _POOL, ww, _POOL).max(axis=(2, 4))
-    present = [k for k in range(c) if pooled[k].any()]
+    c = category_maps.shape[0]
+    # Only the mapped categories are pooled (one strided max pool each): the rest stay inf.
+    present = np.flatnonzero(category_maps.reshape(c, -1).any(axis=1))
     dists = np.full((len(frontier_cells), c), np.inf)
     for k in present:
-        dt = cv2.distanceTransform((pooled[k] == 0).astype(np.uint8), cv2.DIST_L2, 3)
+        pooled = planner.coarse_any(category_maps[k] > 0, _POOL)
+        dt = cv2.distanceTransform((~pooled).view(np.uint8), cv2.DIST_L2, 3)
         for i, cells in enumerate(frontier_cells):
             dists[i, k] = float(dt[cells[:, 0] // _POOL, cells[:, 1] // _POOL].min()) * _POOL
     return dists

@@ -11,6 +11,7 @@ descent; between replans the agent follows that path, which keeps planning to a 
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -21,10 +22,47 @@ from lerobot_muvla.constants import ACTION_MOVE_FORWARD, ACTION_TURN_LEFT, ACTIO
 
 
 def disk(radius_cells: float) -> np.ndarray:
-    """uint8 disk kernel (cv2 structuring element) of a radius in cells."""
+    """uint8 disk kernel (cv2 structuring element) of a radius in cells (read-only, shared: the
+    explorers ask for the same few radii on every replan)."""
+    return _disk(float(radius_cells))
+
+
+@lru_cache(maxsize=64)
+def _disk(radius_cells: float) -> np.ndarray:
     r = max(int(math.ceil(radius_cells)), 0)
     yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-    return ((xx**2 + yy**2) <= radius_cells**2 + 1e-9).astype(np.uint8)
+    k = ((xx**2 + yy**2) <= radius_cells**2 + 1e-9).astype(np.uint8)
+    k.flags.writeable = False
+    return k
+
+
+def coarse_all(mask: np.ndarray, s: int) -> np.ndarray:
+    """(ceil(h / s), ceil(w / s)) bool: every fine cell of the s x s block is set (cells beyond the
+    border count as unset). The same as a reshape + all(axis=(1, 3)), without its slow reduction."""
+    return _block_reduce(mask, s, np.logical_and)
+
+
+def coarse_any(mask: np.ndarray, s: int) -> np.ndarray:
+    """(ceil(h / s), ceil(w / s)) bool: some fine cell of the s x s block is set (a max pool)."""
+    return _block_reduce(mask, s, np.logical_or)
+
+
+def _block_reduce(mask: np.ndarray, s: int, op) -> np.ndarray:
+    """op over each s x s block of a bool mask, padded with False: s^2 strided element-wise ops,
+    several times faster than numpy's reduction over the reshaped axes."""
+    mask = np.asarray(mask, bool)
+    h, w = mask.shape
+    hh, ww = -(-h // s), -(-w // s)
+    if h != hh * s or w != ww * s:
+        padded = np.zeros((hh * s, ww * s), bool)
+        padded[:h, :w] = mask
+        mask = padded
+    out = mask[0::s, 0::s].copy()
+    for i in range(s):
+        for j in range(s):
+            if i or j:
+                op(out, mask[i::s, j::s], out=out)
+    return out
 
 
 def traversible_map(
@@ -154,11 +192,7 @@ class AgentField:
 
     def __init__(self, traversible: np.ndarray, agent: tuple[int, int], scale: int = 2):
         self.scale = s = int(scale)
-        h, w = traversible.shape
-        hh, ww = -(-h // s), -(-w // s)
-        padded = np.zeros((hh * s, ww * s), bool)
-        padded[:h, :w] = traversible
-        coarse = padded.reshape(hh, s, ww, s).all(axis=(1, 3))
+        coarse = coarse_all(traversible, s)
         ar, ac = agent[0] // s, agent[1] // s
         coarse[ar, ac] = True
         self.coarse = coarse
