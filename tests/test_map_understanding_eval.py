@@ -38,6 +38,7 @@ def test_prior_control_and_bootstrap_difference_by_hand():
     prior, n = prior_facts(truth)
     # chair alone: F1 = 2*4/(4+6) = 0.8; chair + bed: 2*5/(8+6) = 0.714; so one fact is best
     assert (prior, n) == ({chair}, 1)
+    assert prior_facts(truth, 2)[1] == 2 and chair in prior_facts(truth, 2)[0]  # a fixed budget
     exact = _frame_counts(truth, truth)
     assert exact.tolist() == [[2, 2, 2], [1, 1, 1], [2, 2, 2], [1, 1, 1]]
     d = f1_difference(exact, _frame_counts([prior] * 4, truth), n_boot=500)
@@ -82,9 +83,13 @@ def test_evaluate_runs_all_conditions_on_the_fixture(stage1):
     torch.manual_seed(0)
     policy = tiny_policy(stage="map_understanding")
     result = evaluate(policy, stage1, n_frames=6, batch_size=4, max_new_tokens=8, progress=False)
-    assert result["n_frames"] == 6 and set(result["conditions"]) == {*CONDITIONS, "prior"}
-    assert set(result["difference"]) == {"map - shuffled", "map - blank", "map - prior"}
-    assert result["prior_n_facts"] >= 1 and result["conditions"]["prior"]["fact_f1"] > 0
+    controls = ("shuffled", "blank", "prior_matched", "prior_best")
+    assert result["n_frames"] == 6 and set(result["conditions"]) == {"map", *controls}
+    assert set(CONDITIONS) < set(result["conditions"])
+    assert set(result["difference"]) == {f"map - {c}" for c in controls}
+    assert result["conditions"]["prior_best"]["fact_f1"] > 0
+    budget = max(1, round(result["conditions"]["map"]["facts_stated_per_frame"]))
+    assert 1 <= result["prior_n_facts"]["prior_matched"] <= budget
     for s in result["conditions"].values():
         assert all(0.0 <= s[k] <= 1.0 for k in ("fact_precision", "fact_recall", "fact_f1", "category_f1"))
     assert result["examples"] and "Objects:" in result["examples"][0]["truth"]

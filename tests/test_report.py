@@ -156,7 +156,25 @@ def test_map_understanding_table(report):
     assert _row(text, "full", "## Is the map understood?") == (
         "| full | map | 0.500 | 0.400 | 0.444 | 0.800 | 2.50 | 50 |"
     )
-    assert "fact F1 on the map minus the better control = +0.356 (higher on the true map" in text
+    assert "fact F1 on the map minus the best control (shuffled) = +0.356 (higher on the true map" in text
+
+
+def test_map_table_with_no_map_priors_and_intervals(tmp_path):
+    from lerobot_muvla.report.tables import map_table
+
+    prior = {"fact_precision": 0.45, "fact_recall": 0.5, "fact_f1": 0.4737, "category_f1": 0.6,
+             "facts_stated_per_frame": 3.0}  # fmt: skip
+    doc = {
+        "n_frames": 50,
+        "conditions": {**MAP, "prior_matched": prior},
+        "difference": {"map - prior_matched": {"fact_f1_difference": -0.0293, "ci95_low": -0.08, "ci95_high": 0.02}},
+    }
+    (tmp_path / "map_understanding").mkdir()
+    (tmp_path / "map_understanding" / "full.json").write_text(json.dumps(doc))
+    text = map_table(OutTree(tmp_path))
+    assert "| full | prior_matched | 0.450 | 0.500 | 0.474 | 0.600 | 3.00 | 50 |" in text
+    assert "minus the best control (prior_matched) = -0.029 (not higher than a control)" in text
+    assert "map - prior_matched: -0.029 (95 % bootstrap interval over frames -0.080 to +0.020)" in text
 
 
 def test_target_verdicts_are_computed(report, tmp_path):

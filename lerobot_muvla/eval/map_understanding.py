@@ -5,12 +5,13 @@ description D_t from the map image (greedy, prompt = the instruction, as in trai
 "Objects: ..." sentence is parsed back into (category, direction, distance bucket) facts
 (``mapping.describe.parse_object_facts``) and compared with the frame's ground-truth MapFacts
 (``text.facts``). Two controls separate map reading from a learnt text prior: the same model given
-the map of another frame (``shuffled``), and given an empty map image (``blank``). A third, the
-``prior``, uses no model at all: every frame gets the same n most frequent true facts of the scored
-frames, n chosen for the best F1 (an optimistic no-map predictor: it knows the scored frames'
-fact frequencies). A model that reads the map scores far higher on the true map than on every
-control; ``difference`` gives the true map's F1 minus each control's, with a 95 % bootstrap
-interval over frames.
+the map of another frame (``shuffled``), and given an empty map image (``blank``). Two more use no
+model at all: every frame gets the same n most frequent true facts of the scored frames, n = the
+model's own facts per frame on the true map (``prior_matched``: the same budget) or n of the best F1
+(``prior_best``, which states many facts). Both are optimistic no-map predictors (they know the
+scored frames' fact frequencies). A model that reads the map scores far higher on the true map than
+on every control; ``difference`` gives the true map's fact F1 minus each control's, with a 95 %
+bootstrap interval over frames.
 
     python -m lerobot_muvla.eval.map_understanding --checkpoint CKPT --dataset DATA/stage1 --frames 200 --json
 """
@@ -101,17 +102,19 @@ def f1_difference(a: np.ndarray, b: np.ndarray, n_boot: int = 2000, seed: int = 
     }
 
 
-def prior_facts(truth: list[set[Fact]], max_n: int = 12) -> tuple[set[Fact], int]:
-    """The no-map control: the n most frequent facts of ``truth`` stated for every frame, with the
-    n (1..max_n) of best micro F1."""
+def prior_facts(truth: list[set[Fact]], n: int | None = None, max_n: int = 100) -> tuple[set[Fact], int]:
+    """The no-map control: the n most frequent facts of ``truth`` stated for every frame; with
+    ``n`` None, the n (1..max_n) of best micro F1."""
     from collections import Counter
 
-    ranked = [f for f, _ in Counter(f for t in truth for f in t).most_common(max_n)]
+    ranked = [f for f, _ in Counter(f for t in truth for f in t).most_common(max_n if n is None else n)]
     if not ranked:
         return set(), 0
+    if n is not None:
+        return set(ranked), len(ranked)
     best = max(
         range(1, len(ranked) + 1),
-        key=lambda n: float(_micro_f1(_frame_counts([set(ranked[:n])] * len(truth), truth))),
+        key=lambda k: float(_micro_f1(_frame_counts([set(ranked[:k])] * len(truth), truth))),
     )
     return set(ranked[:best]), best
 
@@ -170,8 +173,11 @@ def evaluate(
                     {"truth": chunk[0]["text.description"], "generated": decode_text(tokenizer, out[0])}
                 )
         truth += [truth_facts(it["text.facts"]) for it in chunk]
-    prior, n_prior = prior_facts(truth)
-    stated["prior"] = [prior] * len(truth)
+    budget = max(1, round(sum(map(len, stated["map"])) / max(len(truth), 1)))
+    n_prior = {}
+    for name, n in (("prior_matched", budget), ("prior_best", None)):
+        prior, n_prior[name] = prior_facts(truth, n)
+        stated[name] = [prior] * len(truth)
     counts = {c: _frame_counts(stated[c], truth) for c in stated}
     return {
         "n_frames": len(indices),

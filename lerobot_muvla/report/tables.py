@@ -23,7 +23,8 @@ TABLE4 = (("no_reward_head", "no reward head"), ("weight_none", "no reward weigh
           ("weight_exp", "exp(RTG) weighting"), ("reward_instant", "instant reward"),
           ("reward_turning", "turning-penalised reward"), ("full", "full (reference)"))  # fmt: skip
 METRIC_HEADER = ["SR", "SPL", "SoftSPL", "DTG (m)", "episodes"]
-MAP_CONDITIONS = ("map", "shuffled", "blank")
+MAP_CONDITIONS = ("map", "shuffled", "blank")  # always listed; the no-map priors when recorded
+MAP_PRIORS = ("prior_matched", "prior_best")
 
 
 def num(value, digits: int = 3) -> str:
@@ -109,7 +110,7 @@ def map_table(tree: OutTree) -> str:
     rows, notes, commands = [], [], []
     for name, doc in docs.items():
         conds = doc["conditions"]
-        for cond in MAP_CONDITIONS:
+        for cond in (*MAP_CONDITIONS, *(c for c in MAP_PRIORS if c in conds)):
             s = conds.get(cond)
             if s is None:
                 rows.append([name, cond, "not run", "", "", "", "", ""])
@@ -118,11 +119,20 @@ def map_table(tree: OutTree) -> str:
                          num(s["category_f1"]), num(s.get("facts_stated_per_frame"), 2),
                          str(doc.get("n_frames", "—"))])  # fmt: skip
         if all(c in conds for c in MAP_CONDITIONS):
-            gap = conds["map"]["fact_f1"] - max(conds["shuffled"]["fact_f1"], conds["blank"]["fact_f1"])
+            controls = [c for c in conds if c != "map"]
+            best = max(controls, key=lambda c: conds[c]["fact_f1"])
+            gap = conds["map"]["fact_f1"] - conds[best]["fact_f1"]
             verdict = (
-                "higher on the true map than on both controls" if gap > 0 else "not higher than a control"
+                "higher on the true map than on every control" if gap > 0 else "not higher than a control"
             )
-            notes.append(f"- `{name}`: fact F1 on the map minus the better control = {gap:+.3f} ({verdict})")
+            notes.append(
+                f"- `{name}`: fact F1 on the map minus the best control ({best}) = {gap:+.3f} ({verdict})"
+            )
+        for label, d in doc.get("difference", {}).items():
+            notes.append(
+                f"  - {label}: {d['fact_f1_difference']:+.3f} (95 % bootstrap interval over frames "
+                f"{d['ci95_low']:+.3f} to {d['ci95_high']:+.3f})"
+            )
         commands.append(
             f"- {name}: {code(doc['command']) if doc.get('command') else '(no command recorded)'}"
         )
