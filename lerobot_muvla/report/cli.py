@@ -129,8 +129,9 @@ def render(tree: OutTree, figs: dict[str, tuple[Path | None, str]], results: Pat
         "## Is the map understood? (stage 1)",
         "",
         "Facts (category, direction, distance bucket) the stage-1 model states about held-out maps, against "
-        "the truth, with two controls: another frame's map (`shuffled`) and an empty map (`blank`) "
-        "(docs/policy.md).",
+        "the truth, with controls: another frame's map (`shuffled`), an empty map (`blank`) and, where "
+        "recorded, no model at all (`prior_matched` / `prior_best`: the most frequent true facts stated "
+        "for every frame, as many as the model states / as many as give the best F1) (docs/policy.md).",
         "",
         tables.map_table(tree),
         "## Targets",
