@@ -424,7 +424,7 @@ class MUVLAPolicy(PreTrainedPolicy):
     def _ensure_eval(self) -> None:
         """Switch to eval mode if needed: ``nn.Module.eval()`` walks every submodule (~2-3 ms here),
         too much to pay on each env step."""
-        if self.training:
+        if self.training or self.model.training:
             self.eval()
 
     def _inference_inputs(self, batch: dict) -> dict:
