@@ -80,10 +80,11 @@ def lattice_actions(
     return None
 
 
+def same_heading(a: float, b: float) -> bool:
+    """Two headings (radians) are one lattice heading: within 0.05 rad, modulo a full turn."""
+    d = a - b
+    return abs(math.atan2(math.sin(d), math.cos(d))) < 0.05
+
+
 def _is_blocked(blocked, r: float, c: float, heading: float) -> bool:
-    for br, bc, bh in blocked:
-        if abs(br - r) < 0.6 and abs(bc - c) < 0.6:
-            d = heading - bh
-            if abs(math.atan2(math.sin(d), math.cos(d))) < 0.05:
-                return True
-    return False
+    return any(abs(br - r) < 0.6 and abs(bc - c) < 0.6 and same_heading(heading, bh) for br, bc, bh in blocked)

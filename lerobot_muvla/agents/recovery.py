@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from lerobot_muvla.agents import planner
-from lerobot_muvla.agents.lattice import lattice_actions
+from lerobot_muvla.agents.lattice import lattice_actions, same_heading
 from lerobot_muvla.constants import ACTION_MOVE_FORWARD, ACTION_TURN_LEFT, ACTION_TURN_RIGHT, CELL_SIZE
 from lerobot_muvla.mapping.grid import CH_OBSTACLE
 
@@ -70,7 +70,7 @@ class RecoveryMixin:
         best, best_err = None, math.inf
         for k in sorted(range(-(n // 2), n // 2 + 1), key=lambda k: (abs(k), -k)):
             h = yaw + k * self._turn
-            if any(abs(_wrap(h - b)) < 0.05 for b in blocked):
+            if any(same_heading(h, b) for b in blocked):
                 continue
             err = abs(_wrap(h - bearing))
             if err < best_err - 1e-6:
@@ -94,7 +94,7 @@ class RecoveryMixin:
         cfg = self.config
         self.stats["collisions"] += 1
         self.collisions_in_row += 1
-        if all(abs(_wrap(yaw - h)) >= 0.05 for h in self._blocked_headings(x, y)):
+        if not any(same_heading(yaw, h) for h in self._blocked_headings(x, y)):
             self.blocked_moves.append((x, y, yaw))
         c, s, fwd = math.cos(yaw), math.sin(yaw), cfg.collision_mark_ahead_m
         for lat in np.linspace(-cfg.collision_mark_half_width_m, cfg.collision_mark_half_width_m, 5):

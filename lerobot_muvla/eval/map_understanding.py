@@ -57,17 +57,12 @@ def score(stated: list[set[Fact]], truth: list[set[Fact]]) -> dict[str, float]:
     if len(stated) != len(truth):
         raise ValueError(f"{len(stated)} stated fact sets for {len(truth)} truths")
 
-    def prf(pairs) -> tuple[float, float, float]:
-        tp = sum(len(s & t) for s, t in pairs)
-        n_s = sum(len(s) for s, _ in pairs)
-        n_t = sum(len(t) for _, t in pairs)
-        p = tp / n_s if n_s else 0.0
-        r = tp / n_t if n_t else 0.0
-        return p, r, (2 * p * r / (p + r) if p + r else 0.0)
-
-    p, r, f = prf(list(zip(stated, truth, strict=True)))
-    cats = [({c for c, _, _ in s}, {c for c, _, _ in t}) for s, t in zip(stated, truth, strict=True)]
-    _, _, fc = prf(cats)
+    counts = _frame_counts(stated, truth)
+    tp, n_s, n_t = counts.sum(axis=0)
+    p = float(tp / n_s) if n_s else 0.0
+    r = float(tp / n_t) if n_t else 0.0
+    f = float(_micro_f1(counts))
+    fc = float(_micro_f1(_frame_counts([{c for c, _, _ in x} for x in stated], [{c for c, _, _ in x} for x in truth])))
     return {
         "fact_precision": round(p, 4),
         "fact_recall": round(r, 4),

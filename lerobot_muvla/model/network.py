@@ -173,6 +173,16 @@ def choose_actions(logits: torch.Tensor, temperature: float = 0.0, stop_id: int 
     return torch.where(greedy == stop_id, greedy, drawn)
 
 
+def _accepted_steps(predicted: torch.Tensor, guessed_inputs: torch.Tensor | None) -> int:
+    """How many of a call's chosen actions (B, n) stand: the first always; each next one while the
+    guessed input (B, n - 1) it was read after equals the action chosen before it, in every sample."""
+    accepted = 1
+    n_guessed = 0 if guessed_inputs is None else guessed_inputs.shape[1]
+    while accepted <= n_guessed and bool((predicted[:, accepted - 1] == guessed_inputs[:, accepted - 1]).all()):
+        accepted += 1
+    return accepted
+
+
 class MUVLANetwork(nn.Module):
     """The MUVLA network. Submodule names are the checkpoint-prefix contract (see PARTS)."""
 
@@ -528,9 +538,7 @@ class MUVLANetwork(nn.Module):
         start_position = seq.position_ids[:, prefix_len - 1 : prefix_len]
         step_logits = head(hidden[:, prefix_len - 1 :])  # (B, 1 + n_guess, A)
         predicted = choose_actions(step_logits, temperature)
-        accepted = 1
-        while accepted <= n_guess and bool((predicted[:, accepted - 1] == guesses[:, accepted - 1]).all()):
-            accepted += 1
+        accepted = _accepted_steps(predicted, guesses)
         logits = step_logits.new_empty(b, k, step_logits.shape[-1])
         actions = torch.empty(b, k, dtype=torch.long, device=step_logits.device)
         logits[:, :accepted], actions[:, :accepted] = step_logits[:, :accepted], predicted[:, :accepted]
@@ -547,9 +555,7 @@ class MUVLANetwork(nn.Module):
             )
             step_logits = head(hidden)  # position j predicts a_{done+j}, if the guesses before it held
             predicted = choose_actions(step_logits, temperature)
-            accepted = 1
-            while accepted < n_new and bool((predicted[:, accepted - 1] == inputs[:, accepted]).all()):
-                accepted += 1
+            accepted = _accepted_steps(predicted, inputs[:, 1:])
             logits[:, done : done + accepted] = step_logits[:, :accepted]
             actions[:, done : done + accepted] = predicted[:, :accepted]
             done += accepted
