@@ -1,5 +1,6 @@
 """Collection: the fast facts equal the mapping package's, resume after kill -9, determinism, refusals."""
 
+import json
 import os
 import signal
 import subprocess
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from lerobot_muvla.agents import make_agent
-from lerobot_muvla.data.collect import CollectConfig, collect, summarize
+from lerobot_muvla.data.collect import TRAJECTORY_VERSION, CollectConfig, collect, summarize
 from lerobot_muvla.data.mapstream import MapStream
 from lerobot_muvla.data.plan import house_episodes
 from lerobot_muvla.data.trajectory import list_trajectories, load_trajectory, remove_stale_temporaries
@@ -28,21 +29,31 @@ def test_fast_facts_equal_mapping_facts():
     stream = MapStream()
     agent = make_agent("oracle")
     rng = np.random.default_rng(0)
-    compared = 0
+    compared = cut = 0
+    radius = stream.view_radius
+    assert radius == 4.0  # half the default 8 m crop
     for k in range(2):
         obs, _ = env.reset(options={"episode_index": k})
         agent.reset(env.sim)
         stream.reset()
         for _ in range(40):
             stream.update(obs["depth"], obs["semantic"], obs["agent_pos"])
-            fast = stream.facts(0, env.sim.episode.goal)
-            assert fast == mapper_facts(stream.mapper, 0, env.sim.episode.goal)
+            goal = env.sim.episode.goal
+            fast = stream.facts(0, goal)
+            assert fast == mapper_facts(stream.mapper, 0, goal, view_radius=radius)
+            # The view keeps exactly the object groups whose nearest instance is within the radius.
+            whole = mapper_facts(stream.mapper, 0, goal)
+            assert fast.sectors == whole.sectors and fast.trajectory == whole.trajectory
+            assert all(o.distance_m < radius for o in fast.objects)
+            assert {o.key for o in whole.objects if o.distance_m < radius} == fast.object_keys()
+            cut += len(whole.object_keys() - fast.object_keys())
             compared += 1
             action = agent.act(obs) if rng.random() < 0.7 else int(rng.integers(1, 4))
             obs, _, term, trunc, _ = env.step(np.array([action], np.float32))
             if term or trunc:
                 break
     assert compared > 20
+    assert cut > 0  # some mapped objects lay beyond the view: the filter was exercised
 
 
 def _collect_cmd(out: Path, n: int) -> list[str]:
@@ -125,6 +136,13 @@ def test_resume_refuses_changed_settings_and_cleans_temporaries(tmp_path):
         collect(CollectConfig(**{**cfg, "seed": 1}))
     with pytest.raises(ValueError, match="mix"):
         collect(CollectConfig(**{**cfg, "mix": "fbe=1"}))
+    # A folder of version-1 trajectories (whole-map facts) is not extended with version-2 ones.
+    pinned = json.loads((out / "collect.json").read_text())
+    assert pinned["version"] == TRAJECTORY_VERSION == 2
+    (out / "collect.json").write_text(json.dumps({**pinned, "version": 1}))
+    with pytest.raises(ValueError, match="version was 1"):
+        collect(CollectConfig(**cfg))
+    (out / "collect.json").write_text(json.dumps(pinned))
     stale = out / "episodes" / "episode_0000003.npz.999999999.abc.tmp"
     stale.write_bytes(b"half")
     assert remove_stale_temporaries(out) == 1 and not stale.exists()

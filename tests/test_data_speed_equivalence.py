@@ -25,6 +25,7 @@ from lerobot_muvla.data.trajectory import load_trajectory, save_trajectory
 from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
 from lerobot_muvla.mapping import EgoMapRenderer, SemanticMapper, generate_cot, map_description, mapper_facts
 from lerobot_muvla.mapping.egomap import arrow_mask
+from lerobot_muvla.mapping.facts import view_radius_m
 from lerobot_muvla.mapping.palette import AGENT_COLOR, PALETTE
 
 
@@ -54,7 +55,7 @@ def _replay_reference(env: ObjectNavEnv, slot: int, actions: np.ndarray) -> dict
     out: dict[str, list] = {k: [] for k in ("rgb", "map", "state", "distance", "description", "cot", "facts")}
     for t, action in enumerate(actions.tolist()):
         mapper.update(obs["depth"], obs["semantic"], obs["agent_pos"])
-        facts = mapper_facts(mapper, 0, goal)
+        facts = mapper_facts(mapper, 0, goal, view_radius=view_radius_m(c.crop_m))
         description = map_description(facts, actions[: t + 1].tolist())
         out["rgb"].append(obs["pixels"]["rgb"])
         out["map"].append(renderer(mapper)[0])
@@ -131,7 +132,9 @@ def test_component_cache_notices_a_reset_it_was_not_told_of():
         goal, done, frames = env.sim.episode.goal, False, 0
         while not done:
             stream.update(obs["depth"], obs["semantic"], obs["agent_pos"])
-            assert stream.facts(0, goal) == mapper_facts(stream.mapper, 0, goal)
+            assert stream.facts(0, goal) == mapper_facts(
+                stream.mapper, 0, goal, view_radius=stream.view_radius
+            )
             obs, _, term, trunc, _ = env.step(np.array([agent.act(obs)], np.float32))
             done, frames = term or trunc, frames + 1
         assert frames > 5

@@ -24,7 +24,7 @@ from lerobot_muvla.mapping import (
     parse_object_facts,
     tokenize,
 )
-from lerobot_muvla.mapping.facts import direction_of, distance_bucket, summarize_trajectory
+from lerobot_muvla.mapping.facts import direction_of, distance_bucket, summarize_trajectory, view_radius_m
 
 M = 240  # 12 m maps keep the tests fast
 
@@ -66,6 +66,23 @@ def test_object_on_the_left_is_described_as_left(yaw):
     keys = facts.object_keys()
     assert ("chair", "left", "about 2 m") in keys and ("sofa", "ahead-right", "4 to 6 m") in keys
     assert {(c, d, b) for c, d, b, _ in parse_object_facts(text)} == keys
+
+
+def test_view_radius_keeps_only_objects_the_map_image_shows():
+    pose = (0.3, 0.2, 0.6)
+    grid = open_map()
+    put_object(grid, pose, 2.0, 0.0, "chair")  # 2 m ahead: in the 4 m view
+    put_object(grid, pose, -4.5, 0.0, "sofa")  # 4.5 m behind: its nearest cell ~4.4 m away, outside
+    put_object(grid, pose, 0.0, 3.95, "bed", half=4)  # centre outside 4 m, nearest cells inside
+    whole = extract_facts(grid, pose)
+    view = extract_facts(grid, pose, view_radius=view_radius_m(8.0))
+    assert {c for c, _, _ in whole.object_keys()} == {"chair", "sofa", "bed"}
+    assert {c for c, _, _ in view.object_keys()} == {"chair", "bed"}
+    assert all(o.distance_m < 4.0 for o in view.objects)
+    assert view.sectors == whole.sectors  # only the objects are limited
+    assert "sofa" not in describe(view) and "sofa" in describe(whole)
+    with pytest.raises(ValueError, match="crop_m"):
+        view_radius_m(0.0)
 
 
 def test_directions_and_buckets():

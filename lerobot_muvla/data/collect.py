@@ -31,6 +31,9 @@ from lerobot_muvla.data.trajectory import (
 )
 
 CONFIG_FILE = "collect.json"
+# 2: object facts (and so the texts) limited to the map image's view (MapStream.view_radius); a
+# version-1 folder states every mapped object, so a resume into one is refused.
+TRAJECTORY_VERSION = 2
 SUMMARY_FILE = "summary.json"
 # Fields that decide what episode an index is; they must match on resume.
 IDENTITY_FIELDS = ("seed", "mix", "episodes_per_house", "first_house", "max_steps", "map")
@@ -73,7 +76,7 @@ class CollectConfig:
 def check_or_write_config(cfg: CollectConfig) -> None:
     """Pin the episode-defining fields in out/collect.json, or refuse a resume that changes them."""
     path = Path(cfg.out) / CONFIG_FILE
-    ident = {"version": 1, "split": SPLIT, **cfg.identity()}
+    ident = {"version": TRAJECTORY_VERSION, "split": SPLIT, **cfg.identity()}
     if path.is_file():
         old = json.loads(path.read_text())
         for k, v in ident.items():

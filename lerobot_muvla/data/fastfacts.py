@@ -40,6 +40,7 @@ from lerobot_muvla.mapping.facts import (
     _unexplored_fraction,
     direction_of,
     group_objects,
+    objects_in_view,
 )
 from lerobot_muvla.mapping.grid import CH_CATEGORY0, CH_EXPLORED, CH_OBSTACLE
 from lerobot_muvla.mapping.projection import LABEL_CATEGORY0
@@ -286,10 +287,15 @@ class TrajectorySummary:
 
 
 def fast_mapper_facts(
-    mapper, summary: TrajectorySummary, env_id: int = 0, goal: str | None = None, cache: dict | None = None
+    mapper,
+    summary: TrajectorySummary,
+    env_id: int = 0,
+    goal: str | None = None,
+    cache: dict | None = None,
+    view_radius: float | None = None,
 ) -> MapFacts:
-    """mapping.mapper_facts(mapper, env_id, goal), given the env's up-to-date TrajectorySummary
-    (and optionally a per-env find_objects_cropped cache)."""
+    """mapping.mapper_facts(mapper, env_id, goal, view_radius), given the env's up-to-date
+    TrajectorySummary (and optionally a per-env find_objects_cropped cache)."""
     if goal is not None and goal not in CATEGORIES:
         raise ValueError(f"unknown goal category {goal!r}; expected one of {CATEGORIES}")
     semantic_map = mapper.map[env_id]
@@ -301,7 +307,7 @@ def fast_mapper_facts(
     bounds = mapper.bounds(env_id)
     objects = find_objects_cropped(semantic_map, pose, mapper.cell_size, bounds, mapper.labels[env_id], cache)
     return MapFacts(
-        objects=group_objects(objects),
+        objects=group_objects(objects_in_view(objects, view_radius)),
         sectors=describe_space_fast(semantic_map, pose, mapper.cell_size),
         trajectory=summary.fact(),
         goal=goal,

@@ -17,7 +17,7 @@ import numpy as np
 from lerobot_muvla.constants import CAMERA_HEIGHT, HFOV_DEG, MAX_DEPTH, MIN_DEPTH
 from lerobot_muvla.data.fastfacts import TrajectorySummary, facts_json, fast_mapper_facts
 from lerobot_muvla.mapping import EgoMapRenderer, SemanticMapper, generate_cot, map_description
-from lerobot_muvla.mapping.facts import MapFacts
+from lerobot_muvla.mapping.facts import MapFacts, view_radius_m
 
 # What decides the map a SemanticMapper builds from a frame sequence (mapping/mapper.py).
 _MAPPER_SETTINGS = (
@@ -133,10 +133,18 @@ class MapStream:
         summary.add(pose)
         return self.renderer(mapper, [0])
 
+    @property
+    def view_radius(self) -> float:
+        """Metres around the agent that the map image shows whole: the objects the texts state."""
+        return view_radius_m(self.config.crop_m)
+
     def facts(self, env_id: int = 0, goal: str | None = None) -> MapFacts:
-        """Structured facts of one env's map at its latest pose (what I_t and the CoT state)."""
+        """Structured facts of one env's map at its latest pose (what I_t and the CoT state):
+        objects only within view_radius, so that the texts say what the map image shows."""
         mapper = self._source if self._source is not None else self.mapper
-        return fast_mapper_facts(mapper, self.summaries[env_id], env_id, goal, self._caches[env_id])
+        return fast_mapper_facts(
+            mapper, self.summaries[env_id], env_id, goal, self._caches[env_id], self.view_radius
+        )
 
     @staticmethod
     def facts_json(facts: MapFacts) -> str:

@@ -44,6 +44,25 @@ UNEXPLORED_RANGE_M = 4.0  # radius of the per-sector unexplored fraction
 MERGE_RADIUS_CELLS = 2  # fragments of one category closer than this many cells count as one object
 
 
+def view_radius_m(crop_m: float) -> float:
+    """Radius of the disc around the agent that an egocentric map image of side ``crop_m`` shows
+    whole. A dataset's object facts (and so its texts) are limited to this disc: stage 1 asks the
+    model to state what its map input shows, not objects mapped beyond the crop."""
+    if not crop_m > 0:
+        raise ValueError(f"crop_m must be > 0, got {crop_m}")
+    return crop_m / 2.0
+
+
+def objects_in_view(
+    found: list[tuple[str, float, float]], radius_m: float | None
+) -> list[tuple[str, float, float]]:
+    """The instances (category, nearest distance, bearing) with a cell closer than ``radius_m``;
+    all of them for None. The nearest cell decides, so an object is kept iff part of it is in view."""
+    if radius_m is None:
+        return found
+    return [f for f in found if f[1] < radius_m]
+
+
 def direction_of(bearing_rad: float) -> str:
     """Sector name of a bearing (radians, counter-clockwise from the heading)."""
     k = int(math.floor(math.degrees(bearing_rad) / 45.0 + 0.5)) % 8
@@ -358,8 +377,10 @@ def extract_facts(
     bounds: tuple[int, int, int, int] | None = None,
     min_cells: int = 1,
     labels: np.ndarray | None = None,
+    view_radius: float | None = None,
 ) -> MapFacts:
-    """All facts of one environment's (K, M, M) map at an episode-frame pose (x, y, yaw)."""
+    """All facts of one environment's (K, M, M) map at an episode-frame pose (x, y, yaw); with
+    ``view_radius`` (metres, see view_radius_m) only the objects within it."""
     semantic_map = np.asarray(semantic_map)
     if semantic_map.ndim != 3 or semantic_map.shape[0] != CH_CATEGORY0 + len(CATEGORIES):
         raise ValueError(
@@ -372,14 +393,20 @@ def extract_facts(
         raise ValueError(f"unknown goal category {goal!r}; expected one of {CATEGORIES}")
     traj = pose[None] if trajectory is None or len(trajectory) == 0 else np.asarray(trajectory, np.float64)
     return MapFacts(
-        objects=group_objects(find_objects(semantic_map, pose, cell_size, bounds, min_cells, labels)),
+        objects=group_objects(
+            objects_in_view(
+                find_objects(semantic_map, pose, cell_size, bounds, min_cells, labels), view_radius
+            )
+        ),
         sectors=describe_space(semantic_map, pose, cell_size),
         trajectory=summarize_trajectory(traj),
         goal=goal,
     )
 
 
-def mapper_facts(mapper, env_id: int = 0, goal: str | None = None) -> MapFacts:
+def mapper_facts(
+    mapper, env_id: int = 0, goal: str | None = None, view_radius: float | None = None
+) -> MapFacts:
     """extract_facts for one environment of a SemanticMapper, at its latest pose."""
     traj = mapper.trajectory(env_id)
     pose = traj[-1] if len(traj) else np.zeros(3)
@@ -391,4 +418,5 @@ def mapper_facts(mapper, env_id: int = 0, goal: str | None = None) -> MapFacts:
         mapper.cell_size,
         mapper.bounds(env_id),
         labels=mapper.labels[env_id],
+        view_radius=view_radius,
     )

@@ -24,11 +24,13 @@ def frame_text(
     goal: str | None = None,
     cot_generator: CoTGenerator | None = None,
     max_runs: int = MAX_ACTION_RUNS,
+    view_radius: float | None = None,
 ) -> FrameText:
     """Facts, I_t, D_t and CoT of one environment of a SemanticMapper at its latest pose.
 
-    ``actions`` are the action ids a_0..a_t taken so far in the episode.
+    ``actions`` are the action ids a_0..a_t taken so far in the episode; ``view_radius`` limits the
+    objects to those the map image shows (facts.view_radius_m; the datasets use it).
     """
-    facts = mapper_facts(mapper, env_id, goal)
+    facts = mapper_facts(mapper, env_id, goal, view_radius)
     d = map_description(facts, actions, max_runs)
     return FrameText(facts, describe(facts), d, generate_cot(facts, d, cot_generator))
