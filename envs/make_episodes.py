@@ -3,6 +3,9 @@
 
     python envs/make_episodes.py --split val --houses 50 --per-house 10 --seed 0 --out envs/objectnav_val.json.gz
     python envs/make_episodes.py --split val_open_plan --check
+    python envs/make_episodes.py --split val_large --check
+
+val_large's harder start rules (SPLIT_START_RULES in lerobot_muvla/sim/episodes.py) apply by split.
 
 The defaults are the ones that produced the pinned files; --check compares instead of writing.
 """
@@ -18,6 +21,7 @@ from lerobot_muvla.sim.episodes import SPLIT_SEED_RANGES, generate_split_episode
 PINNED = {
     "val": {"houses": 50, "per_house": 10, "seed": 0},
     "val_open_plan": {"houses": 50, "per_house": 10, "seed": 0},
+    "val_large": {"houses": 50, "per_house": 10, "seed": 0},
 }
 
 

@@ -23,17 +23,27 @@ from lerobot_muvla.constants import CATEGORY_INDEX, GOAL_CATEGORIES, SUCCESS_DIS
 
 # House seeds per split and style: ranges never overlap, so no val house is ever trained on.
 # val_open_plan is the zero-shot split (the paper's Gibson column): another house style, its own
-# seeds, and no training data ever comes from it.
+# seeds, and no training data ever comes from it. val_large (issue 5) is the harder split: the
+# "large" style (the default style in 180-420 m² houses of 9-18 rooms) and harder starts.
 SPLIT_SEED_RANGES: dict[str, tuple[int, int]] = {
     "train": (0, 100_000),
     "val": (100_000, 110_000),
     "val_open_plan": (200_000, 210_000),
+    "val_large": (300_000, 310_000),
 }
-SPLIT_STYLES: dict[str, str] = {"train": "default", "val": "default", "val_open_plan": "open_plan"}
+SPLIT_STYLES: dict[str, str] = {
+    "train": "default",
+    "val": "default",
+    "val_open_plan": "open_plan",
+    "val_large": "large",
+}
 TRAIN_SPLIT = "train"  # the only split demonstrations, priors and encoders may be fitted on
-EVAL_SPLITS: tuple[str, ...] = ("val", "val_open_plan")  # the splits with a pinned episode file
+EVAL_SPLITS: tuple[str, ...] = ("val", "val_open_plan", "val_large")  # the splits with a pinned episode file
 MIN_START_DISTANCE = 1.0
 MAX_START_DISTANCE = 30.0
+# Start rules beyond Habitat's, per split (the others use sample_house_episodes' defaults): in
+# val_large a start is at least 4 m (geodesic) from the goal and sees no instance of it.
+SPLIT_START_RULES: dict[str, dict] = {"val_large": {"min_distance": 4.0, "hidden_goal": True}}
 EPISODE_FILE_VERSION = 1
 # The pinned files live in the repository's envs/ (editable installs) and are also installed as
 # data files under <prefix>/share/lerobot_muvla/envs (wheel installs).
@@ -79,9 +89,20 @@ def split_of_seed(seed: int) -> str:
 
 
 def sample_house_episodes(
-    house_seed: int, style: str, n_episodes: int, rng: np.random.Generator, id_prefix: str = ""
+    house_seed: int,
+    style: str,
+    n_episodes: int,
+    rng: np.random.Generator,
+    id_prefix: str = "",
+    min_distance: float = MIN_START_DISTANCE,
+    hidden_goal: bool = False,
 ) -> list[Episode]:
-    """Episodes in one house: goals cycle over the goal categories the house can offer."""
+    """Episodes in one house: goals cycle over the goal categories the house can offer.
+
+    min_distance: the least geodesic start distance (m). hidden_goal: reject a start from which any
+    instance of the goal is in line of sight (NavGrid.sees_category: any distance, any heading), so
+    the goal must be searched for. With the defaults the draws are those of the pinned val files.
+    """
     from lerobot_muvla.sim.lattice_planner import plan_actions  # local: keeps file IO light
     from lerobot_muvla.sim.world import load_world
 
@@ -97,13 +118,15 @@ def sample_house_episodes(
         goal = goals[order[len(episodes) % len(goals)]]
         attempts += 1
         field = nav.distance_field(goal)
-        ok = np.isfinite(field) & (field >= MIN_START_DISTANCE) & (field <= MAX_START_DISTANCE)
+        ok = np.isfinite(field) & (field >= min_distance) & (field <= MAX_START_DISTANCE)
         cells = np.flatnonzero(ok)
         if len(cells) == 0:
             continue
         r, c = np.unravel_index(cells[rng.integers(len(cells))], field.shape)
         x, y = (c + 0.5) * nav.cell, (r + 0.5) * nav.cell
         yaw = float(rng.uniform(-math.pi, math.pi))
+        if hidden_goal and nav.sees_category(x, y, goal):
+            continue
         # Grid-connected is not enough: the agent's 0.25 m moves must be able to get there.
         if plan_actions(nav, goal, x, y, yaw, SUCCESS_DISTANCE / 2) is None:
             continue
@@ -133,7 +156,16 @@ def generate_split_episodes(
     for i in tqdm(range(first_house, first_house + n_houses), desc=f"episodes {split}", unit="house"):
         house_seed = split_seed(split, i)
         rng = np.random.default_rng([seed, house_seed])
-        out.extend(sample_house_episodes(house_seed, style, episodes_per_house, rng, id_prefix=f"{split}_"))
+        out.extend(
+            sample_house_episodes(
+                house_seed,
+                style,
+                episodes_per_house,
+                rng,
+                id_prefix=f"{split}_",
+                **SPLIT_START_RULES.get(split, {}),
+            )
+        )
     return out
 
 

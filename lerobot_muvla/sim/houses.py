@@ -12,9 +12,10 @@ A house is drawn from a style (a table of layout and furniture parameters) and a
    colours vary per room, with openings and lintels at the doorways;
 5. furniture by room kind (house_furniture.py), checked on the navigation grid as it is placed.
 
-Two styles are registered: "default" (the training distribution) and "open_plan" (a held-out
-distribution for zero-shot evaluation, the analogue of the paper's Gibson column). Every parameter
-that the second style changes defaults to the first style's value, and no branch it adds draws
+Three styles are registered: "default" (the training distribution), "open_plan" (a held-out
+distribution for zero-shot evaluation, the analogue of the paper's Gibson column) and "large" (the
+default style in bigger houses with more rooms, for a harder evaluation split). Every parameter
+that a later style changes defaults to the first style's value, and no branch it adds draws
 from the random generator when its parameter is off, so "default" houses stay bit-identical.
 
 Room rectangles tile the footprint and meet at the wall centre lines, so a doorway's floor belongs
@@ -24,7 +25,7 @@ to one of its two rooms and interior_mask() has no gap there.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -126,6 +127,9 @@ class HouseStyle:
     name: str
     area_range: tuple[float, float] = (60.0, 240.0)  # m², drawn log-uniformly
     aspect_range: tuple[float, float] = (1.0, 1.8)
+    # longest side (m) of the footprint: a longer drawn side is cut to it and the short side widened to
+    # keep the area (None: no cap, no change to the draws); area_range[1] must be <= max_side²
+    max_side: float | None = None
     wall_height_range: tuple[float, float] = (2.4, 2.8)
     wall_thickness: float = 0.1  # interior walls; each room owns half of it
     door_width_range: tuple[float, float] = (0.9, 1.2)
@@ -233,7 +237,24 @@ OPEN_PLAN = HouseStyle(
     },
 )  # fmt: skip
 
-STYLES: dict[str, HouseStyle] = {"default": HouseStyle(name="default"), "open_plan": OPEN_PLAN}
+# A harder in-distribution style (issue 5): the default style's rooms, furniture and looks in bigger
+# houses with more rooms, so that where to explore matters. The footprint is capped at 22 m a side:
+# the agents' 960-cell (48 m) map is centred on the start, so no house point may lie 24 m or more
+# from it. A few extra room kinds follow the default programme so that 18-room houses are not half
+# bedrooms. Measured: docs/houses_and_renderer.md.
+DEFAULT = HouseStyle(name="default")
+LARGE = replace(
+    DEFAULT,
+    name="large",
+    area_range=(180.0, 420.0),
+    max_side=22.0,
+    min_rooms=9,
+    max_rooms=18,
+    extra_kinds=_EXTRA_KINDS
+    + ("bathroom", "closet", "office", "dining_room", "bedroom", "laundry", "bathroom"),
+)
+
+STYLES: dict[str, HouseStyle] = {"default": DEFAULT, "open_plan": OPEN_PLAN, "large": LARGE}
 
 
 @dataclass(frozen=True)
@@ -345,6 +366,9 @@ def _draw_rooms(params: HouseStyle, rng: np.random.Generator) -> list[Room]:
     long_side, short_side = (
         round(np.ceil(v / GRID - 1e-9) * GRID, 4) for v in (np.sqrt(area * aspect), np.sqrt(area / aspect))
     )
+    if params.max_side is not None and long_side > params.max_side:  # no draw: default houses unchanged
+        long_side = params.max_side
+        short_side = min(round(np.ceil(area / long_side / GRID - 1e-9) * GRID, 4), long_side)
     n_rooms = int(
         np.clip(round(area / rng.uniform(*params.room_area_range)), params.min_rooms, params.max_rooms)
     )

@@ -50,7 +50,9 @@ class NavGrid:
         self.navigable = (free_dist >= agent_radius) & self.interior
         self._fields: dict[int, np.ndarray] = {}
         self._view_points: dict[int, np.ndarray] = {}
+        self._object_cells: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._blockers: np.ndarray | None = None
+        self._eye_walls: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -84,6 +86,25 @@ class NavGrid:
                 near = self.navigable & (dist * self.cell <= VIEW_POINT_RADIUS)
                 self._view_points[cat] = _in_line_of_sight(near, near_r, near_c, self.view_blockers)
         return self._view_points[cat]
+
+    def sees_category(self, x: float, y: float, category: str | int) -> bool:
+        """Whether any cell of any instance of the category is in line of sight from (x, y), at any
+        distance and in any direction (the agent may turn). Only structure at eye level (walls,
+        wardrobes) blocks the ray: unlike view_blockers, doorways (lintels above the camera) and
+        furniture are see-through, so the answer errs towards "visible". Cost: one ray per object
+        cell, stopping at the first visible one (about a millisecond)."""
+        cat = CATEGORY_INDEX[category] if isinstance(category, str) else int(category)
+        if cat not in self._object_cells:
+            cells = footprint_mask(
+                self.house, 0.0, self.house.wall_height, self.cell, categories=np.array([cat])
+            )
+            self._object_cells[cat] = tuple(a.astype(np.int64) for a in np.nonzero(cells))
+        if self._eye_walls is None:  # a subset of view_blockers: structure reaching above the camera
+            band = (CAMERA_HEIGHT, CAMERA_HEIGHT + 0.05)
+            self._eye_walls = footprint_mask(self.house, *band, self.cell, categories=np.array([STRUCTURE]))
+        rows, cols = self._object_cells[cat]
+        r, c = self.cell_of(x, y)
+        return bool(_sees_any(r, c, rows, cols, self._eye_walls))
 
     @property
     def view_blockers(self) -> np.ndarray:
@@ -138,6 +159,25 @@ def _in_line_of_sight(candidates, target_r, target_c, blockers) -> np.ndarray:
                     break
             out[r, c] = visible
     return out
+
+
+@njit(cache=True)
+def _sees_any(r, c, target_rows, target_cols, blockers) -> bool:
+    """Whether cell (r, c) sees any of the target cells, by _in_line_of_sight's ray rule."""
+    for k in range(len(target_rows)):
+        tr, tc = target_rows[k], target_cols[k]
+        n = max(abs(tr - r), abs(tc - c)) * 2 + 1
+        visible = True
+        for i in range(n + 1):
+            t = i / n
+            rr = int(math.floor(r + 0.5 + (tr - r) * t))
+            cc = int(math.floor(c + 0.5 + (tc - c) * t))
+            if blockers[rr, cc]:
+                visible = False
+                break
+        if visible:
+            return True
+    return False
 
 
 @njit(cache=True)
