@@ -8,6 +8,7 @@ import pytest
 
 from lerobot_muvla.bench.cli import build_parser as bench_parser
 from lerobot_muvla.eval.cli import main as eval_main
+from lerobot_muvla.sim.episodes import load_episodes, pinned_episode_file, save_episodes
 
 
 def test_muvla_eval_json_and_rows(tmp_path, capsys):
@@ -28,6 +29,16 @@ def test_muvla_eval_json_and_rows(tmp_path, capsys):
     )
     ids = [json.loads(line)["episode_id"] for line in (tmp_path / "episodes.jsonl").read_text().splitlines()]
     assert ids == ["val_100049_8", "val_100049_9"]  # the last two of the 500
+    assert summary["split"] == "val" and summary["first"] == 0 and "episode_file" not in summary
+
+
+def test_muvla_eval_on_an_episode_file_claims_no_split(tmp_path, capsys):
+    path = tmp_path / "two.json.gz"
+    save_episodes(path, load_episodes(pinned_episode_file("val_open_plan"))[:2])
+    assert eval_main(["--agent", "oracle", "--episode-file", str(path), "--first", "1", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["split"] is None and summary["episode_file"] == str(path)
+    assert summary["first"] == 1 and summary["n_episodes"] == 1
 
 
 def test_muvla_eval_bad_input_is_a_clear_error(tmp_path, capsys):

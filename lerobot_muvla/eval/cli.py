@@ -112,12 +112,19 @@ def main(argv: list[str] | None = None) -> int:
     else:
         agent, name = make_agent(args.agent, seed=args.seed), args.agent
     rows = evaluate(agent, episodes, width=args.width, height=args.height)
-    summary = {"agent": name, "split": args.split, **aggregate(rows)}
+    # Which episodes these are: a split's pinned file, or an explicit file (then no split is claimed).
+    source = (
+        {"split": args.split}
+        if args.episode_file is None
+        else {"split": None, "episode_file": str(args.episode_file)}
+    )
+    summary = {"agent": name, **source, "first": args.first, **aggregate(rows)}
     if args.out:
         write_rows(args.out, rows, summary)
     if not args.json:
+        label = args.split if args.episode_file is None else str(args.episode_file)
         print(
-            f"{name} on {summary['n_episodes']} {args.split} episodes: SR {summary['success']:.3f}  "
+            f"{name} on {summary['n_episodes']} {label} episodes: SR {summary['success']:.3f}  "
             f"SPL {summary['spl']:.3f}  SoftSPL {summary['soft_spl']:.3f}  DTG {summary['distance_to_goal']:.2f} m"
         )
     print(json.dumps(summary, sort_keys=True))
