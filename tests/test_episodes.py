@@ -1,9 +1,6 @@
 """Episode rules, the pinned val file's integrity and bit-identical regeneration, and the oracle."""
 
 import gzip
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,8 +15,7 @@ from lerobot_muvla.sim.episodes import (
     split_seed,
 )
 from lerobot_muvla.sim.world import load_world
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.pinned_files import check_pinned_file
 
 
 @pytest.fixture(scope="module")
@@ -53,12 +49,7 @@ def test_pinned_val_file_integrity(val_episodes):
 
 
 def test_pinned_val_file_regenerates_bit_identically():
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "envs" / "make_episodes.py"), "--split", "val", "--check"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    out = check_pinned_file("val", timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "identical" in out.stdout
 

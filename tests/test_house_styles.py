@@ -3,9 +3,6 @@ really differs from "default", default houses untouched, the pinned file, and th
 
 import hashlib
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,8 +24,8 @@ from lerobot_muvla.sim.houses import STYLES, generate_house
 from lerobot_muvla.sim.scene import STRUCTURE
 from lerobot_muvla.sim.split_stats import house_measures
 from lerobot_muvla.sim.world import load_world
+from tests.pinned_files import check_pinned_file
 
-ROOT = Path(__file__).resolve().parents[1]
 SPLIT = "val_open_plan"
 N = 20  # houses per style for the distribution comparison
 
@@ -173,12 +170,7 @@ def test_pinned_open_plan_file_matches_its_generator_for_the_first_houses(open_e
 def test_pinned_open_plan_file_regenerates_bit_identically(request):
     if "slow" not in (request.config.getoption("markexpr") or ""):
         pytest.skip("slow (about a minute): run with -m slow")
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "envs" / "make_episodes.py"), "--split", SPLIT, "--check"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    out = check_pinned_file(SPLIT, timeout=600)
     assert out.returncode == 0 and "identical" in out.stdout, out.stdout + out.stderr
 
 

@@ -5,9 +5,6 @@ default style and the two older pinned files are guarded by test_house_styles.py
 import dataclasses
 import json
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,8 +27,8 @@ from lerobot_muvla.sim.house_checks import check_navigability, label_components,
 from lerobot_muvla.sim.houses import STYLES, _draw_rooms, generate_house
 from lerobot_muvla.sim.render import Renderer
 from lerobot_muvla.sim.world import load_world
+from tests.pinned_files import check_pinned_file
 
-ROOT = Path(__file__).resolve().parents[1]
 SPLIT = "val_large"
 N = 6  # houses checked in full
 
@@ -157,12 +154,7 @@ def test_pinned_val_large_file_matches_its_generator_for_the_first_house(large_e
 def test_pinned_val_large_file_regenerates_bit_identically(request):
     if "slow" not in (request.config.getoption("markexpr") or ""):
         pytest.skip("slow (about a minute): run with -m slow")
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "envs" / "make_episodes.py"), "--split", SPLIT, "--check"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    out = check_pinned_file(SPLIT, timeout=600)
     assert out.returncode == 0 and "identical" in out.stdout, out.stdout + out.stderr
 
 

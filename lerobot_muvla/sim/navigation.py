@@ -147,35 +147,26 @@ def _in_line_of_sight(candidates, target_r, target_c, blockers) -> np.ndarray:
         for c in range(cols):
             if not candidates[r, c]:
                 continue
-            tr, tc = target_r[r, c], target_c[r, c]
-            n = max(abs(tr - r), abs(tc - c)) * 2 + 1
-            visible = True
-            for i in range(n + 1):
-                t = i / n
-                rr = int(math.floor(r + 0.5 + (tr - r) * t))
-                cc = int(math.floor(c + 0.5 + (tc - c) * t))
-                if blockers[rr, cc]:
-                    visible = False
-                    break
-            out[r, c] = visible
+            out[r, c] = _ray_clear(r, c, target_r[r, c], target_c[r, c], blockers)
     return out
+
+
+@njit(cache=True)
+def _ray_clear(r, c, tr, tc, blockers) -> bool:
+    """No blocker cell on the straight line from cell (r, c) to cell (tr, tc), sampled at half a cell."""
+    n = max(abs(tr - r), abs(tc - c)) * 2 + 1
+    for i in range(n + 1):
+        t = i / n
+        if blockers[int(math.floor(r + 0.5 + (tr - r) * t)), int(math.floor(c + 0.5 + (tc - c) * t))]:
+            return False
+    return True
 
 
 @njit(cache=True)
 def _sees_any(r, c, target_rows, target_cols, blockers) -> bool:
     """Whether cell (r, c) sees any of the target cells, by _in_line_of_sight's ray rule."""
     for k in range(len(target_rows)):
-        tr, tc = target_rows[k], target_cols[k]
-        n = max(abs(tr - r), abs(tc - c)) * 2 + 1
-        visible = True
-        for i in range(n + 1):
-            t = i / n
-            rr = int(math.floor(r + 0.5 + (tr - r) * t))
-            cc = int(math.floor(c + 0.5 + (tc - c) * t))
-            if blockers[rr, cc]:
-                visible = False
-                break
-        if visible:
+        if _ray_clear(r, c, target_rows[k], target_cols[k], blockers):
             return True
     return False
 
