@@ -538,7 +538,7 @@ class Plan:
                 BuildStep, f"build_reward_{reward}", "build", cmd, folder, ["collect"], stages=("stage3",)
             )
             produced[f"reward_{reward}/stage3"] = f"build_reward_{reward}"
-        for name in p.ablations:
+        for name in self._training_order(p.ablations):
             self._add_train(name, produced)
         ev = p.eval
         for split in ev.agent_splits:
@@ -569,6 +569,24 @@ class Plan:
         cmd = [self.exe(self.python), "-m", "lerobot_muvla.report", self.arg(out)]
         cmd += ["--results", self.arg(results), "--images", self.arg(images)]
         self._add(ReportStep, "report", "report", cmd, results)
+
+    def _training_order(self, names: list[str]) -> list[str]:
+        """The profile's ablations, each after the ones it continues or aliases (only_stage2 is
+        stage2_stage3's stage-2 checkpoint, so it may be listed first); otherwise in profile order."""
+        order: list[str] = []
+
+        def visit(name: str) -> None:
+            if name in order or name not in self.ablations:
+                return
+            ab = self.ablations[name]
+            for ref in (ab.alias_of, ab.base):
+                if ref is not None and ref in names:
+                    visit(ref)
+            order.append(name)
+
+        for name in names:
+            visit(name)
+        return order
 
     def _add_train(self, name: str, produced: dict[str, str]) -> None:
         ab = self.ablations[name]

@@ -237,3 +237,31 @@ def test_malformed_summary_is_an_error_not_a_missing_row(tmp_path):
     rc = cli.main([str(tmp_path), "--results", str(tmp_path / "R.md"), "--images", str(tmp_path / "i"),
                    "--no-replay"])  # fmt: skip
     assert rc == 2 and not (tmp_path / "R.md").exists()
+
+
+def test_notes_are_linked_by_section_and_every_link_resolves(tmp_path):
+    make_tree(tmp_path)
+    notes = tmp_path / "docs" / "run_history.md"
+    notes.parent.mkdir()
+    notes.write_text("# History\n\n## Run X, by hand (2026-12-12, session 5)\n\nA run outside OUT.\n")
+    results, images = tmp_path / "docs" / "RESULTS.md", tmp_path / "docs" / "images" / "results"
+    rc = cli.main([str(tmp_path), "--results", str(results), "--images", str(images), "--no-replay",
+                   "--notes", str(notes)])  # fmt: skip
+    assert rc == 0
+    text = results.read_text()
+    assert text.index("## Wall time") < text.index("## Notes by hand")
+    assert "- [Run X, by hand (2026-12-12, session 5)](run_history.md#run-x-by-hand-2026-12-12-session-5)" in text
+    assert "A run outside OUT." not in text
+    links = [line.split("](", 1)[1].rstrip(")") for line in text.splitlines() if line.startswith("![")]
+    assert links and all((results.parent / link).is_file() for link in links)
+
+
+def test_missing_notes_file_is_an_error_and_keeps_the_old_report(tmp_path, capsys):
+    make_tree(tmp_path)
+    results = tmp_path / "RESULTS.md"
+    results.write_text("old report\n")
+    rc = cli.main([str(tmp_path), "--results", str(results), "--images", str(tmp_path / "i"), "--no-replay",
+                   "--notes", str(tmp_path / "absent.md")])  # fmt: skip
+    assert rc == 2 and results.read_text() == "old report\n"
+    err = capsys.readouterr().err
+    assert "--notes" in err and "absent.md" in err

@@ -59,7 +59,7 @@ def _profile(tmp_path: Path, **changes) -> Path:
         "heldout": {"episodes": 2, "first_house": 500, "episodes_per_house": 2},
         "build": {"reward_variants": ["instant"]},
         "train": {"stage_steps": {"2": 30}, "extra_flags": ["--batch_size=4"]},
-        "ablations": ["full", "only_stage2", "reward_instant"],
+        "ablations": ["full", "only_stage2", "stage2_stage3", "reward_instant"],
         "eval": {
             "episodes": 3,
             "agents": ["random", "fbe"],
@@ -121,6 +121,8 @@ def test_fake_pipeline_skips_complete_steps_and_redoes_half_written_ones(tmp_pat
     assert R.execute(plan, runner=tools) == 0
     assert tools.ran == [s.id for s in plan.steps]
     assert tools.ran.index("train/full") < tools.ran.index("train/reward_instant")
+    # only_stage2 is listed first but is stage2_stage3's stage-2 checkpoint: it comes after it
+    assert tools.ran.index("train/stage2_stage3") < tools.ran.index("train/only_stage2")
     out = plan.out
     assert (out / "eval/val/fbe/command.txt").read_text().startswith("HF_HUB_OFFLINE=1 ")
     assert "muvla-eval --agent fbe --split val --episodes 3" in (out / "eval/val/fbe/command.txt").read_text()

@@ -93,7 +93,8 @@ def _trajectories(tree: OutTree, images: Path, episode_id: str | None, muvla: st
     return path, f"val episode {episode.episode_id} replayed (agent seed {seed}){note}"
 
 
-def render(tree: OutTree, figs: dict[str, tuple[Path | None, str]], results: Path, command: str) -> str:
+def render(tree: OutTree, figs: dict[str, tuple[Path | None, str]], results: Path, command: str,
+           notes: list[str] | None = None) -> str:
     descriptions = tree.ablation_descriptions()
     t2, s2 = tables.ablation_table(tree, tables.TABLE2, descriptions)
     t3, s3 = tables.ablation_table(tree, tables.TABLE3, descriptions)
@@ -151,7 +152,30 @@ def render(tree: OutTree, figs: dict[str, tuple[Path | None, str]], results: Pat
             rel = os.path.relpath(path, results.parent)
             lines += [f"![{caption}]({rel})", "", f"*{caption}.*", ""]
     lines += ["## Wall time", "", tables.timing_section(tree)]
+    lines += ["", *(notes or [])]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def notes_section(paths: list[str], results: Path) -> list[str]:
+    """Links to the --notes files and their level-2 sections: runs outside OUT and diagnoses written by
+    hand, which a regenerated report must point to without copying them. Read before anything is
+    written, so a missing file changes nothing."""
+    lines = []
+    for name in paths:
+        path = Path(name)
+        if not path.is_file():
+            raise FileNotFoundError(f"--notes {name}: no such file")
+        rel = os.path.relpath(path, results.parent)
+        heads = [line[3:].strip() for line in path.read_text().splitlines() if line.startswith("## ")]
+        lines += [f"Written by hand in [{path.name}]({rel}):", ""]
+        lines += [f"- [{h}]({rel}#{github_anchor(h)})" for h in heads] + [""]
+    return ["## Notes by hand", "", *lines] if lines else []
+
+
+def github_anchor(heading: str) -> str:
+    """The fragment GitHub gives a heading: lower case, punctuation dropped, spaces to hyphens."""
+    kept = "".join(c for c in heading.lower() if c.isalnum() or c in " -_")
+    return kept.replace(" ", "-")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -162,6 +186,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-replay", action="store_true", help="skip the replayed trajectory figure")
     p.add_argument("--episode", default=None, help="val episode id of the trajectory figure")
     p.add_argument("--muvla", default="full", help="ablation whose checkpoint the trajectory figure replays")
+    p.add_argument("--notes", action="append", default=[], metavar="FILE",
+                   help="Markdown written by hand to link, with its sections, at the end (repeatable)")
     return p
 
 
@@ -171,9 +197,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         tree = OutTree(args.out)
         results, images = Path(args.results), Path(args.images)
+        notes = notes_section(args.notes, results)
         figs = draw_figures(tree, images, not args.no_replay, args.episode, args.muvla)
         command = shlex.join(["python", "-m", "lerobot_muvla.report", *argv])
-        text = render(tree, figs, results, command)
+        text = render(tree, figs, results, command, notes)
     except (FileNotFoundError, ValueError) as e:
         print(f"report: {e}", file=sys.stderr)
         return 2
