@@ -31,6 +31,10 @@ def main(argv=None) -> int:
     p.add_argument("--houses", type=int, default=None)
     p.add_argument("--per-house", type=int, default=None)
     p.add_argument("--seed", type=int, default=None)
+    p.add_argument(
+        "--first-house", type=int, default=0,
+        help="index of the split's first house (default 0); e.g. train houses no demonstration used, to tune on",
+    )
     p.add_argument("--out", default=None, help="default: envs/objectnav_<split>.json.gz")
     p.add_argument(
         "--check", action="store_true", help="regenerate to a temp file and compare bytes with --out"
@@ -43,8 +47,12 @@ def main(argv=None) -> int:
     per_house = args.per_house if args.per_house is not None else pinned["per_house"]
     seed = args.seed if args.seed is not None else pinned["seed"]
     out = Path(args.out or Path(__file__).parent / f"objectnav_{args.split}.json.gz")
-    episodes = generate_split_episodes(args.split, houses, per_house, seed=seed)
+    if args.first_house < 0:
+        p.error(f"--first-house must be >= 0, got {args.first_house}")
+    episodes = generate_split_episodes(args.split, houses, per_house, seed=seed, first_house=args.first_house)
     meta = {"split": args.split, "houses": houses, "episodes_per_house": per_house, "seed": seed}
+    if args.first_house:
+        meta["first_house"] = args.first_house  # absent at 0, so the pinned files stay byte-identical
     target = Path(tempfile.mkdtemp()) / out.name if args.check else out
     save_episodes(target, episodes, meta)
     digest = hashlib.sha256(target.read_bytes()).hexdigest()

@@ -53,6 +53,10 @@ class MUVLAConfig(PreTrainedConfig):
     # wall, seeing the same frame again, does not repeat the same blocked action forever; STOP ends
     # an episode for good and is taken only where it is the most likely action.
     action_temperature: float = 0.0
+    # STOP is taken only where it is the most likely action and its probability is at least this
+    # (0: wherever it is the most likely). A policy that stops early, away from the goal, can be made
+    # to stop only when sure; the best (or drawn) move is taken instead.
+    stop_threshold: float = 0.0
 
     # ---- inputs
     image_size: int = 128  # RGB frames are resized to this square size if the dataset/env differs
@@ -174,6 +178,11 @@ class MUVLAConfig(PreTrainedConfig):
             raise ValueError(
                 f"--policy.action_temperature must be a finite number >= 0 (0: greedy), "
                 f"got {self.action_temperature}"
+            )
+        if not (math.isfinite(self.stop_threshold) and 0 <= self.stop_threshold <= 1):
+            raise ValueError(
+                f"--policy.stop_threshold must lie in [0, 1] (0: STOP wherever it is the argmax), "
+                f"got {self.stop_threshold}"
             )
         if self.feature_cache_mb < 0:
             raise ValueError(f"feature_cache_mb must be >= 0, got {self.feature_cache_mb}")

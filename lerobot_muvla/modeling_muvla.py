@@ -469,7 +469,13 @@ class MUVLAPolicy(PreTrainedPolicy):
             if not self._frames:
                 self._push_frame(batch)
             inputs = self._inference_inputs(batch)
-        return self.model.generate_actions(**inputs, temperature=self.config.action_temperature).float().unsqueeze(-1)
+        return (
+            self.model.generate_actions(
+                **inputs, temperature=self.config.action_temperature, stop_threshold=self.config.stop_threshold
+            )
+            .float()
+            .unsqueeze(-1)
+        )
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor]) -> Tensor:
@@ -481,6 +487,7 @@ class MUVLAPolicy(PreTrainedPolicy):
             chunk = self.model.generate_actions(  # (B, K)
                 **self._inference_inputs(batch),
                 temperature=self.config.action_temperature,
+                stop_threshold=self.config.stop_threshold,
                 guess=last if last is not None and last.shape[0] == batch[RGB_KEY].shape[0] else None,
             )
             for i in range(self.config.n_action_steps):

@@ -459,3 +459,26 @@ def test_sampled_speculative_decoding_draws_from_the_sequential_distribution():
     ).float() / m
     assert (draws[:, 0] == 3).float().mean() > 0.6
     assert (first_call - joint[False]).abs().max() < 0.06
+
+
+def test_stop_threshold_keeps_only_sure_stops():
+    from lerobot_muvla.model.network import choose_actions
+
+    # STOP (id 0) is the argmax in both rows: p(STOP) ~0.49 in the first, ~0.93 in the second
+    logits = torch.tensor([[1.0, 0.6, -1.0, -3.0], [3.0, 0.0, -1.0, -2.0]])
+    assert choose_actions(logits).tolist() == [0, 0]
+    assert choose_actions(logits, stop_threshold=0.4).tolist() == [0, 0]
+    assert choose_actions(logits, stop_threshold=0.6).tolist() == [1, 0]  # unsure: the best move
+    torch.manual_seed(0)
+    drawn = choose_actions(logits[None].expand(5000, 2, 4), temperature=1.0, stop_threshold=0.6)
+    assert (drawn[:, 1] == 0).all() and not (drawn[:, 0] == 0).any()
+    assert set(drawn[:, 0].unique().tolist()) == {1, 2, 3}  # an unsure STOP's row draws a move
+
+
+def test_stop_threshold_of_one_never_stops_unless_certain_and_zero_is_plain_argmax():
+    from lerobot_muvla.model.network import choose_actions
+
+    torch.manual_seed(1)
+    logits = torch.randn(64, 4, 4)
+    assert torch.equal(choose_actions(logits, stop_threshold=0.0), logits.argmax(-1))
+    assert not (choose_actions(logits, stop_threshold=1.0) == 0).any()

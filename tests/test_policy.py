@@ -392,6 +392,11 @@ def test_policy_overrides_like_lerobot_eval(capsys):
         apply_overrides(cfg, {"n_action_steps": "two"})
     with pytest.raises(ValueError, match="action_temperature must be a finite number >= 0"):
         apply_overrides(cfg, {"action_temperature": "-1"})
+    assert cfg.action_temperature == 0.7  # a refused override changes nothing
+    apply_overrides(cfg, {"stop_threshold": "0.8"})
+    assert cfg.stop_threshold == 0.8
+    with pytest.raises(ValueError, match=r"stop_threshold must lie in \[0, 1\].*got 1.5"):
+        apply_overrides(cfg, {"stop_threshold": "1.5"})
     with pytest.raises(SystemExit):
         main(["--agent", "fbe", "--policy.action_temperature=1"])  # overrides need a checkpoint
     assert "needs --checkpoint" in capsys.readouterr().err

@@ -7,6 +7,7 @@ SPL / SoftSPL / DTG through the same metrics loop as the non-learned agents.
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,9 @@ def resolve_checkpoint(path: str | Path) -> Path:
 
 def apply_overrides(config, overrides: dict[str, str]) -> None:
     """Set config fields from ``--policy.KEY=VALUE`` strings (as lerobot-eval does), typed like the
-    field's current value; an unknown key or a value of the wrong type is an error naming it."""
+    field's current value; an unknown key or a value of the wrong type is an error naming it. The
+    values are checked on a copy first, so a refused override leaves ``config`` as it was."""
+    values = {}
     for key, text in overrides.items():
         if not hasattr(config, key):
             raise ValueError(f"--policy.{key}: {type(config).__name__} has no field {key!r}")
@@ -47,9 +50,14 @@ def apply_overrides(config, overrides: dict[str, str]) -> None:
             raise ValueError(
                 f"--policy.{key}={text!r}: expected a {type(current).__name__} like {current!r}"
             ) from None
+        values[key] = value
+    if values and hasattr(config, "__post_init__"):
+        trial = copy.deepcopy(config)
+        for key, value in values.items():
+            setattr(trial, key, value)
+        trial.__post_init__()  # the config's own checks on the new values
+    for key, value in values.items():
         setattr(config, key, value)
-    if overrides and hasattr(config, "__post_init__"):
-        config.__post_init__()  # the config's own checks on the new values
 
 
 class PolicyAgent:

@@ -159,18 +159,29 @@ def _check_images(name: str, x: torch.Tensor, shape: tuple) -> torch.Tensor:
     return x
 
 
-def choose_actions(logits: torch.Tensor, temperature: float = 0.0, stop_id: int = ACTION_STOP) -> torch.Tensor:
+def choose_actions(
+    logits: torch.Tensor, temperature: float = 0.0, stop_id: int = ACTION_STOP, stop_threshold: float = 0.0
+) -> torch.Tensor:
     """Action ids from logits (..., A). ``temperature`` 0: argmax. > 0: the movement actions are
     drawn from softmax(logits / temperature) over them (torch's global RNG), which lets a policy
-    that sees the same frame again (pressed against a wall) act differently; STOP, which ends an
-    episode for good, is chosen only where it is the argmax."""
+    that sees the same frame again (pressed against a wall) act differently. STOP, which ends an
+    episode for good, is chosen only where it is the argmax and its probability (softmax at
+    temperature 1) is at least ``stop_threshold``; elsewhere the best (or drawn) move is taken, so a
+    policy that stops too readily away from the goal can be made to stop only when it is sure."""
     greedy = logits.argmax(-1)
-    if temperature <= 0:
+    if temperature <= 0 and stop_threshold <= 0:
         return greedy
-    moves = torch.cat([logits[..., :stop_id], logits[..., stop_id + 1 :]], dim=-1) / temperature
-    drawn = torch.multinomial(moves.softmax(-1).reshape(-1, moves.shape[-1]), 1).view(greedy.shape)
-    drawn = drawn + (drawn >= stop_id).long()  # back to ids with STOP in its place
-    return torch.where(greedy == stop_id, greedy, drawn)
+    stop = greedy == stop_id
+    if stop_threshold > 0:
+        stop = stop & (logits.softmax(-1)[..., stop_id] >= stop_threshold)
+    moves = torch.cat([logits[..., :stop_id], logits[..., stop_id + 1 :]], dim=-1)
+    if temperature <= 0:
+        chosen = moves.argmax(-1)
+    else:
+        probs = (moves / temperature).softmax(-1).reshape(-1, moves.shape[-1])
+        chosen = torch.multinomial(probs, 1).view(greedy.shape)
+    chosen = chosen + (chosen >= stop_id).long()  # back to ids with STOP in its place
+    return torch.where(stop, torch.full_like(greedy, stop_id), chosen)
 
 
 def _accepted_steps(predicted: torch.Tensor, guessed_inputs: torch.Tensor | None) -> int:
@@ -501,9 +512,10 @@ class MUVLANetwork(nn.Module):
         speculate: bool = True,
         temperature: float = 0.0,
         guess: torch.Tensor | None = None,
+        stop_threshold: float = 0.0,
     ):
         """Decoding of the next chunk: (B, K) long [, logits (B, K, A)]; greedy unless
-        ``temperature`` > 0 (see choose_actions).
+        ``temperature`` > 0, STOP only at probability >= ``stop_threshold`` (see choose_actions).
 
         Exact greedy, with fewer LLM calls than one per step. Each LLM call reads the logits of
         several steps at once, their inputs being guesses that one action repeats (navigation
@@ -537,7 +549,7 @@ class MUVLANetwork(nn.Module):
         prefix_valid = seq.valid[:, :prefix_len]
         start_position = seq.position_ids[:, prefix_len - 1 : prefix_len]
         step_logits = head(hidden[:, prefix_len - 1 :])  # (B, 1 + n_guess, A)
-        predicted = choose_actions(step_logits, temperature)
+        predicted = choose_actions(step_logits, temperature, stop_threshold=stop_threshold)
         accepted = _accepted_steps(predicted, guesses)
         logits = step_logits.new_empty(b, k, step_logits.shape[-1])
         actions = torch.empty(b, k, dtype=torch.long, device=step_logits.device)
@@ -554,7 +566,7 @@ class MUVLANetwork(nn.Module):
                 self.llm, head.embed(inputs), mask, positions, cache, use_cache=True
             )
             step_logits = head(hidden)  # position j predicts a_{done+j}, if the guesses before it held
-            predicted = choose_actions(step_logits, temperature)
+            predicted = choose_actions(step_logits, temperature, stop_threshold=stop_threshold)
             accepted = _accepted_steps(predicted, inputs[:, 1:])
             logits[:, done : done + accepted] = step_logits[:, :accepted]
             actions[:, done : done + accepted] = predicted[:, :accepted]
