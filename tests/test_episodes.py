@@ -1,6 +1,9 @@
 """Episode rules, the pinned val file's integrity and bit-identical regeneration, and the oracle."""
 
 import gzip
+import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -15,7 +18,7 @@ from lerobot_muvla.sim.episodes import (
     split_seed,
 )
 from lerobot_muvla.sim.world import load_world
-from tests.pinned_files import check_pinned_file
+from tests.pinned_files import ROOT, check_pinned_file
 
 
 @pytest.fixture(scope="module")
@@ -88,3 +91,18 @@ def test_random_rarely_succeeds(val_episodes):
     again = evaluate(make_agent("random", seed=0), val_episodes[:40], progress=False)
     assert [r["num_steps"] for r in rows] == [r["num_steps"] for r in again]
     assert np.mean([r["num_steps"] for r in rows]) < 20  # STOP is drawn 1 time in 4
+
+
+def test_tuning_episodes_from_unused_train_houses(tmp_path):
+    out = tmp_path / "tune.json.gz"
+    cmd = [sys.executable, str(ROOT / "envs" / "make_episodes.py"), "--split", "train", "--first-house", "30000"]
+    res = subprocess.run([*cmd, "--houses", "2", "--per-house", "2", "--out", str(out)],
+                         capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    episodes = load_episodes(out)
+    assert {e.house_seed for e in episodes} == {split_seed("train", 30000), split_seed("train", 30001)}
+    assert json.loads(gzip.decompress(out.read_bytes()))["meta"]["first_house"] == 30000
+    bad = subprocess.run([*cmd[:-1], "-1", "--out", str(tmp_path / "x.json.gz")],
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert bad.returncode == 2 and "--first-house must be >= 0" in bad.stderr
+    assert not (tmp_path / "x.json.gz").exists()
