@@ -576,10 +576,10 @@ class Plan:
         order: list[str] = []
 
         def visit(name: str) -> None:
-            if name in order or name not in self.ablations:
+            if name in order:
                 return
-            ab = self.ablations[name]
-            for ref in (ab.alias_of, ab.base):
+            ab = self.ablations.get(name)  # an unknown name stays in place for _add_train to refuse
+            for ref in (ab.alias_of, ab.base) if ab else ():
                 if ref is not None and ref in names:
                     visit(ref)
             order.append(name)
