@@ -194,7 +194,8 @@ def test_target_verdicts_are_computed(report, tmp_path):
     copy = tmp_path / "out"
     make_tree(copy)
     write_eval(copy, "val", "muvla_only_stage3", 0.2, 0.1)
-    assert targets.stage_ordering(OutTree(copy), "val").answer == "yes"
+    v = targets.stage_ordering(OutTree(copy), "val")
+    assert v.answer == "yes" and v.lines[-1].endswith("differences are within 2 SE: those hold on the means only")
     write_eval(copy, "val", "muvla_only_stage3", 0.45, 0.1)
     v = targets.stage_ordering(OutTree(copy), "val")
     assert v.answer == "no"

@@ -90,6 +90,17 @@ def _answer(comparisons: list[Comparison]) -> str:
     return "yes" if all(c.holds for c in comparisons) else "no"
 
 
+def _noise_line(comparisons: list[Comparison]) -> list[str]:
+    """Under a "yes": how many of the differences it rests on are within two paired SE, so that a
+    reader does not take a claim that holds on the means for one established beyond noise."""
+    if _answer(comparisons) != "yes":
+        return []
+    unclear = [c for c in comparisons if not c.clear]
+    if not unclear:
+        return ["every difference is beyond 2 SE"]
+    return [f"{len(unclear)} of {len(comparisons)} differences are within 2 SE: those hold on the means only"]
+
+
 def beats_demonstrators(tree: OutTree, split: str, main: str = "muvla_full") -> Verdict:
     """MUVLA (main) against every agent of the collection mix, on SR and SPL."""
     demos = tree.demonstrators()
@@ -106,6 +117,7 @@ def beats_demonstrators(tree: OutTree, split: str, main: str = "muvla_full") -> 
             comps.append(c)
             lines.append(c.text("MUVLA", agent, label))
     answer = _answer(comps)
+    lines += _noise_line(comps)
     non_priv = [c for c in comps if c.b != "oracle"]
     if "oracle" in demos and non_priv:
         lines.append(
@@ -125,4 +137,4 @@ def stage_ordering(tree: OutTree, split: str) -> Verdict:
             c = compare(a, b, metric, better, worse)
             comps.append(c)
             lines.append(c.text(STAGE_LABELS[better], STAGE_LABELS[worse], label))
-    return Verdict(claim, _answer(comps), lines)
+    return Verdict(claim, _answer(comps), lines + _noise_line(comps))
