@@ -2,8 +2,6 @@
 
 import gzip
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -18,7 +16,7 @@ from lerobot_muvla.sim.episodes import (
     split_seed,
 )
 from lerobot_muvla.sim.world import load_world
-from tests.pinned_files import ROOT, check_pinned_file
+from tests.pinned_files import check_pinned_file, run_make_episodes
 
 
 @pytest.fixture(scope="module")
@@ -95,14 +93,12 @@ def test_random_rarely_succeeds(val_episodes):
 
 def test_tuning_episodes_from_unused_train_houses(tmp_path):
     out = tmp_path / "tune.json.gz"
-    cmd = [sys.executable, str(ROOT / "envs" / "make_episodes.py"), "--split", "train", "--first-house", "30000"]
-    res = subprocess.run([*cmd, "--houses", "2", "--per-house", "2", "--out", str(out)],
-                         capture_output=True, text=True, timeout=300)  # fmt: skip
+    train = ("--split", "train", "--first-house")
+    res = run_make_episodes(*train, "30000", "--houses", "2", "--per-house", "2", "--out", str(out), timeout=300)
     assert res.returncode == 0, res.stderr
     episodes = load_episodes(out)
     assert {e.house_seed for e in episodes} == {split_seed("train", 30000), split_seed("train", 30001)}
     assert json.loads(gzip.decompress(out.read_bytes()))["meta"]["first_house"] == 30000
-    bad = subprocess.run([*cmd[:-1], "-1", "--out", str(tmp_path / "x.json.gz")],
-                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    bad = run_make_episodes(*train, "-1", "--out", str(tmp_path / "x.json.gz"), timeout=60)
     assert bad.returncode == 2 and "--first-house must be >= 0" in bad.stderr
     assert not (tmp_path / "x.json.gz").exists()
