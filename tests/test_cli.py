@@ -61,3 +61,21 @@ def test_muvla_bench_lists_its_subcommands():
         timeout=60,
     )
     assert out.returncode != 0 and "invalid choice" in out.stderr and "sim" in out.stderr
+
+
+def test_write_text_atomic_makes_its_folder_and_keeps_the_old_file_on_failure(tmp_path, monkeypatch):
+    import os
+
+    from lerobot_muvla.eval.run import write_text_atomic
+
+    path = tmp_path / "a" / "b" / "result.json"
+    write_text_atomic(path, "old\n")
+    assert path.read_text() == "old\n"
+
+    def refuse(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", refuse)
+    with pytest.raises(OSError, match="disk full"):
+        write_text_atomic(path, "new\n")
+    assert path.read_text() == "old\n" and list(path.parent.iterdir()) == [path]

@@ -93,3 +93,23 @@ def test_evaluate_runs_all_conditions_on_the_fixture(stage1):
     for s in result["conditions"].values():
         assert all(0.0 <= s[k] <= 1.0 for k in ("fact_precision", "fact_recall", "fact_f1", "category_f1"))
     assert result["examples"] and "Objects:" in result["examples"][0]["truth"]
+
+
+def test_cli_writes_out_into_a_folder_that_does_not_exist_yet(stage1, tmp_path, capsys):
+    # make reproduce-small found this: OUT/map_understanding/ did not exist, and the result of the
+    # whole check was lost on the final write.
+    import json
+
+    import torch
+
+    from lerobot_muvla.eval.map_understanding import main
+    from tests.test_policy import tiny_policy
+
+    torch.manual_seed(0)
+    tiny_policy(stage="map_understanding").save_pretrained(tmp_path / "ckpt")
+    out = tmp_path / "new" / "map_understanding" / "full.json"
+    argv = ["--checkpoint", str(tmp_path / "ckpt"), "--dataset", str(stage1.root), "--frames", "4"]
+    assert main([*argv, "--max-new-tokens", "8", "--json", "--out", str(out)]) == 0
+    written = json.loads(out.read_text())
+    assert written["n_frames"] == 4 and written == json.loads(capsys.readouterr().out.splitlines()[-1])
+    assert list(out.parent.iterdir()) == [out]  # no temp file left beside it

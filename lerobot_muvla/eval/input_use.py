@@ -130,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from lerobot_muvla.eval.run import missing_input
+    from lerobot_muvla.eval.run import missing_input, write_text_atomic
 
     if missing_input("input_use", args.checkpoint, args.dataset):
         return 2
@@ -167,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     result = evaluate(policy, preprocessor, dataset, args.samples, args.seed, progress=not args.json)
     result["checkpoint"], result["dataset"] = str(args.checkpoint), str(args.dataset)
     if args.out:
-        Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+        write_text_atomic(args.out, json.dumps(result, indent=2) + "\n")
     if not args.json:
         for cond, s in result["conditions"].items():
             print(f"{cond:21s} " + "  ".join(f"{k} {v}" for k, v in s.items()))

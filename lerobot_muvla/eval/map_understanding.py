@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     import lerobot_muvla.lerobot_plugin  # noqa: F401
-    from lerobot_muvla.eval.run import missing_input
+    from lerobot_muvla.eval.run import missing_input, write_text_atomic
     from lerobot_muvla.modeling_muvla import MUVLAPolicy
 
     if missing_input("map_understanding", args.checkpoint, args.dataset):
@@ -224,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     result["checkpoint"], result["dataset"] = str(args.checkpoint), str(args.dataset)
     if args.out:
-        Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+        write_text_atomic(args.out, json.dumps(result, indent=2) + "\n")
     if not args.json:
         for cond, s in result["conditions"].items():
             print(f"{cond:9s} " + "  ".join(f"{k} {v}" for k, v in s.items()))

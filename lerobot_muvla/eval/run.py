@@ -50,15 +50,23 @@ def evaluate(
 def write_rows(out_dir: str | os.PathLike, rows: Iterable[dict], summary: dict) -> None:
     """episodes.jsonl and summary.json in out_dir, each written to a temp file then renamed."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    for name, text in (
-        ("episodes.jsonl", "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows)),
-        ("summary.json", json.dumps(summary, indent=2, sort_keys=True) + "\n"),
-    ):
-        fd, tmp = tempfile.mkstemp(dir=out, prefix=name + ".", suffix=".tmp")
+    write_text_atomic(out / "episodes.jsonl", "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    """Write text to path through a temp file in the same folder (created if missing), so a reader
+    never sees half a file and an interrupted write leaves the old one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
         with os.fdopen(fd, "w") as f:
             f.write(text)
-        os.replace(tmp, out / name)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def missing_input(prog: str, checkpoint: str, dataset: str) -> bool:
