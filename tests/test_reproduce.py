@@ -212,11 +212,12 @@ def test_subprocess_runner_logs_and_echoes(tmp_path):
         def flush(self):
             pass
 
-    runner = R.SubprocessRunner(every_s=3600, stream=Stream())
-    code = "import sys; print('hello'); sys.stdout.write('bar 1\\rbar 2\\r'); print('done'); sys.exit(3)"
+    runner = R.SubprocessRunner(every_s=3600, stream=Stream(), max_echo=40)
+    code = "import sys; print('hello'); sys.stdout.write('bar 1\\rbar 2\\r'); print('done'); print('x' * 90); sys.exit(3)"
     rc = runner([sys.executable, "-c", code], log=tmp_path / "x.log", env={}, cwd=tmp_path)
     assert rc == 3
     log = (tmp_path / "x.log").read_bytes()
     assert b"hello\n" in log and b"bar 1\rbar 2\r" in log
     echoed = "".join(lines)
     assert "| hello" in echoed and "| done" in echoed and "| bar 2" not in echoed  # bar updates throttled
+    assert b"x" * 90 + b"\n" in log and f"| {'x' * 40} ... (90 characters, whole in the log)" in echoed
