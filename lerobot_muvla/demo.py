@@ -17,7 +17,6 @@ import argparse
 import json
 import os
 import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -30,11 +29,14 @@ NOT_IN_THE_DEMO = [
 
 
 def _run(cmd: list[str], log: Path) -> None:
-    """Run a pipeline command, its output in a log file; fail loudly with the log's tail."""
+    """Run a pipeline command, its output in a log file and its latest line echoed every 15 s as
+    progress; fail loudly with the log's tail."""
+    from lerobot_muvla.reproduce import SubprocessRunner
+
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "OMP_WAIT_POLICY": "PASSIVE"}
     print("    $ " + " ".join(cmd), flush=True)
-    with open(log, "w") as f:
-        rc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, env=env, cwd=REPO).returncode
+    log.unlink(missing_ok=True)  # the runner appends; a rerun's log starts afresh
+    rc = SubprocessRunner(every_s=15.0, throttle_lines=True)(cmd, log=log, env=env, cwd=REPO)
     if rc != 0:
         tail = log.read_text().splitlines()[-15:]
         raise SystemExit(f"demo: command failed (rc {rc}), log {log}:\n" + "\n".join(tail))

@@ -221,3 +221,8 @@ def test_subprocess_runner_logs_and_echoes(tmp_path):
     echoed = "".join(lines)
     assert "| hello" in echoed and "| done" in echoed and "| bar 2" not in echoed  # bar updates throttled
     assert b"x" * 90 + b"\n" in log and f"| {'x' * 40} ... (90 characters, whole in the log)" in echoed
+
+    lines.clear()
+    quiet = R.SubprocessRunner(every_s=3600, stream=Stream(), throttle_lines=True)
+    assert quiet([sys.executable, "-c", code], log=tmp_path / "y.log", env={}, cwd=tmp_path) == 3
+    assert "".join(lines) == "    | hello\n"  # only the first line: the rest fall within every_s
