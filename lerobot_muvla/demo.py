@@ -31,7 +31,7 @@ NOT_IN_THE_DEMO = [
 def _run(cmd: list[str], log: Path) -> None:
     """Run a pipeline command, its output in a log file and its latest line echoed every 15 s as
     progress; fail loudly with the log's tail."""
-    from lerobot_muvla.reproduce import SubprocessRunner
+    from lerobot_muvla.subprocess_runner import SubprocessRunner
 
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "OMP_WAIT_POLICY": "PASSIVE"}
     print("    $ " + " ".join(cmd), flush=True)

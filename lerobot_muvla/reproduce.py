@@ -33,13 +33,14 @@ import os
 import re
 import shlex
 import shutil
-import subprocess
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lerobot_muvla.atomic_write import write_text_atomic
+from lerobot_muvla.subprocess_runner import SubprocessRunner
 from lerobot_muvla.train_pipeline import (
     ABLATIONS_FILE,
     DONE_FILE,
@@ -284,13 +285,6 @@ def _read_marker(path: Path) -> str | None:
     return path.read_text().strip() if path.is_file() else None
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 @dataclass
 class Step:
     """One subprocess of the pipeline; subclasses say when its output is complete."""
@@ -323,7 +317,7 @@ class Step:
         self.marker.unlink(missing_ok=True)
 
     def finish(self) -> None:
-        _atomic_write(self.marker, self.text() + "\n")
+        write_text_atomic(self.marker, self.text() + "\n")
 
 
 class CollectStep(Step):
@@ -432,7 +426,7 @@ class MapStep(Step):
     def finish(self) -> None:
         doc = json.loads(self.output.read_text())
         doc["command"] = self.text()
-        _atomic_write(self.output, json.dumps(doc, indent=2) + "\n")
+        write_text_atomic(self.output, json.dumps(doc, indent=2) + "\n")
 
 
 class ReportStep(Step):
@@ -651,7 +645,7 @@ class Plan:
             "bound": self.profile.bound(),
             "profile": self.profile.raw,
         }
-        _atomic_write(self.out / "profile.json", json.dumps(doc, indent=2) + "\n")
+        write_text_atomic(self.out / "profile.json", json.dumps(doc, indent=2) + "\n")
         if self.profile.stage_steps:
             write_recipes(self.profile.recipes, self.recipes, self.profile.stage_steps)
 
@@ -675,59 +669,11 @@ def write_recipes(source: Path, target: Path, stage_steps: dict[int, int]) -> No
                 policy.get("scheduler_warmup_steps", 1), max(1, steps // 20)
             )
             recipe["save_freq"] = min(recipe.get("save_freq", steps), steps)
-        _atomic_write(recipe_path(target, stage), json.dumps(recipe, indent=2) + "\n")
+        write_text_atomic(recipe_path(target, stage), json.dumps(recipe, indent=2) + "\n")
 
 
 # ----------------------------------------------------------------------------------- running
 Runner = Callable[..., int]
-
-
-class SubprocessRunner:
-    """Runs a command with all its output in a log file, echoing its lines as progress.
-
-    Progress bars rewrite one line with carriage returns; those updates are echoed at most every
-    ``every_s`` seconds, other lines as they come (with ``throttle_lines``, every line is: a
-    chatty tool then shows its latest line every ``every_s`` seconds). A line longer than
-    ``max_echo`` characters (a tool's JSON result) is echoed cut, with its length: the log keeps
-    it whole."""
-
-    def __init__(self, every_s: float = 30.0, stream=None, max_echo: int = 300, throttle_lines: bool = False):
-        self.every_s = every_s
-        self.stream = stream or sys.stdout
-        self.max_echo = max_echo
-        self.throttle_lines = throttle_lines
-
-    def __call__(self, cmd: list[str], *, log: Path, env: dict[str, str], cwd: Path) -> int:
-        log.parent.mkdir(parents=True, exist_ok=True)
-        with open(log, "ab") as f:
-            f.write(f"$ {shlex.join(cmd)}\n".encode())
-            f.flush()
-            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, cwd=cwd)
-            try:
-                self._pump(proc, f)
-            except BaseException:
-                proc.terminate()
-                proc.wait()
-                raise
-            return proc.wait()
-
-    def _pump(self, proc, f) -> None:
-        pending, last = b"", 0.0
-        fd = proc.stdout.fileno()
-        while chunk := os.read(fd, 65536):
-            f.write(chunk)
-            f.flush()
-            pending += chunk
-            parts = re.split(rb"(\r|\n)", pending)
-            pending = parts.pop()
-            for text, sep in zip(parts[::2], parts[1::2], strict=True):
-                line = text.decode(errors="replace").strip()
-                now = time.monotonic()
-                if line and ((sep == b"\n" and not self.throttle_lines) or now - last >= self.every_s):
-                    if len(line) > self.max_echo:
-                        line = f"{line[: self.max_echo]} ... ({len(line)} characters, whole in the log)"
-                    print(f"    | {line}", file=self.stream, flush=True)
-                    last = now
 
 
 class Timings:
@@ -752,7 +698,7 @@ class Timings:
         self.save()
 
     def save(self) -> None:
-        _atomic_write(self.path, json.dumps(self.doc, indent=2) + "\n")
+        write_text_atomic(self.path, json.dumps(self.doc, indent=2) + "\n")
 
 
 def _now() -> str:

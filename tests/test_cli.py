@@ -66,7 +66,7 @@ def test_muvla_bench_lists_its_subcommands():
 def test_write_text_atomic_makes_its_folder_and_keeps_the_old_file_on_failure(tmp_path, monkeypatch):
     import os
 
-    from lerobot_muvla.eval.run import write_text_atomic
+    from lerobot_muvla.atomic_write import write_text_atomic
 
     path = tmp_path / "a" / "b" / "result.json"
     write_text_atomic(path, "old\n")

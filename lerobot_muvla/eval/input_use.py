@@ -130,7 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from lerobot_muvla.eval.run import missing_input, write_text_atomic
+    from lerobot_muvla.atomic_write import write_text_atomic
+    from lerobot_muvla.eval.run import missing_input
 
     if missing_input("input_use", args.checkpoint, args.dataset):
         return 2

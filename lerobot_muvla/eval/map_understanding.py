@@ -206,7 +206,8 @@ def main(argv: list[str] | None = None) -> int:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     import lerobot_muvla.lerobot_plugin  # noqa: F401
-    from lerobot_muvla.eval.run import missing_input, write_text_atomic
+    from lerobot_muvla.atomic_write import write_text_atomic
+    from lerobot_muvla.eval.run import missing_input
     from lerobot_muvla.modeling_muvla import MUVLAPolicy
 
     if missing_input("map_understanding", args.checkpoint, args.dataset):

@@ -9,12 +9,12 @@ from __future__ import annotations
 import json
 import os
 import sys
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
 from tqdm import tqdm
 
+from lerobot_muvla.atomic_write import write_text_atomic
 from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
 from lerobot_muvla.eval.metrics import aggregate
 from lerobot_muvla.sim.episodes import Episode
@@ -52,21 +52,6 @@ def write_rows(out_dir: str | os.PathLike, rows: Iterable[dict], summary: dict) 
     out = Path(out_dir)
     write_text_atomic(out / "episodes.jsonl", "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
-
-
-def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write text to path through a temp file in the same folder (created if missing), so a reader
-    never sees half a file and an interrupted write leaves the old one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def missing_input(prog: str, checkpoint: str, dataset: str) -> bool:

@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+from lerobot_muvla.atomic_write import write_text_atomic
 from lerobot_muvla.report import figures, plots, tables, targets
 from lerobot_muvla.report.results import SPLITS, OutTree
 
@@ -93,8 +94,13 @@ def _trajectories(tree: OutTree, images: Path, episode_id: str | None, muvla: st
     return path, f"val episode {episode.episode_id} replayed (agent seed {seed}){note}"
 
 
-def render(tree: OutTree, figs: dict[str, tuple[Path | None, str]], results: Path, command: str,
-           notes: list[str] | None = None) -> str:
+def render(
+    tree: OutTree,
+    figs: dict[str, tuple[Path | None, str]],
+    results: Path,
+    command: str,
+    notes: list[str] | None = None,
+) -> str:
     descriptions = tree.ablation_descriptions()
     t2, s2 = tables.ablation_table(tree, tables.TABLE2, descriptions)
     t3, s3 = tables.ablation_table(tree, tables.TABLE3, descriptions)
@@ -186,8 +192,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-replay", action="store_true", help="skip the replayed trajectory figure")
     p.add_argument("--episode", default=None, help="val episode id of the trajectory figure")
     p.add_argument("--muvla", default="full", help="ablation whose checkpoint the trajectory figure replays")
-    p.add_argument("--notes", action="append", default=[], metavar="FILE",
-                   help="Markdown written by hand to link, with its sections, at the end (repeatable)")
+    p.add_argument(
+        "--notes",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="Markdown written by hand to link, with its sections, at the end (repeatable)",
+    )
     return p
 
 
@@ -204,10 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ValueError) as e:
         print(f"report: {e}", file=sys.stderr)
         return 2
-    results.parent.mkdir(parents=True, exist_ok=True)
-    tmp = results.with_name(f".{results.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, results)
+    write_text_atomic(results, text)
     drawn = [str(p) for p, _ in figs.values() if p is not None]
     print(f"report: wrote {results} and {len(drawn)} plots under {images}")
     return 0
