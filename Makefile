@@ -9,7 +9,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= outputs/demo
 
-.PHONY: setup test lint demo clean-venv reproduce reproduce-small
+.PHONY: setup test test-slow lint demo clean-venv reproduce reproduce-small
 
 setup: $(STAMP)
 
@@ -22,9 +22,14 @@ $(STAMP): pyproject.toml
 lint: setup
 	$(VENV)/bin/ruff check .
 
+# The default suite (under 5 minutes on 2 cores); test-slow runs the longer end-to-end tests
+# marked `slow` (several lerobot-train runs, DDP, sampled decoding, pinned-file regeneration).
 test: setup
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
+
+test-slow: setup
+	$(PY) -m pytest -q -m slow
 
 demo: setup
 	$(PY) -m lerobot_muvla.demo --out $(OUT)

@@ -8,8 +8,12 @@ The module name is load-bearing: LeRobot's factory derives ``modeling_muvla.MUVL
 from __future__ import annotations
 
 import math
+import sys
+import weakref
 from dataclasses import dataclass, field
 
+from draccus.parsers.decoding import decode_dataclass
+from draccus.utils import DecodingError
 from lerobot.configs import FeatureType, NormalizationMode, PolicyFeature, PreTrainedConfig
 from lerobot.optim import AdamWConfig, CosineDecayWithWarmupSchedulerConfig
 
@@ -28,6 +32,37 @@ REWARD_KEY = "next.reward"
 # Stage 2: True on a stop clip's first frames, which are there only as the history of the next ones
 # (their own samples have padded history, like an episode start): no action loss on them.
 HISTORY_ONLY_KEY = "augment.history_only"
+
+
+class MUVLAConfigError(DecodingError):
+    """A bad config value while draccus decodes the config (lerobot-train / lerobot-eval's command
+    line, a checkpoint's config.json). draccus replaces a ValueError raised by ``__post_init__`` by
+    "Couldn't instantiate class MUVLAConfig using the given arguments." and LeRobot prints only that;
+    a DecodingError passes through with its message. Built anywhere else, the config raises ValueError."""
+
+    def __init__(self, message: str):
+        super().__init__((), message)
+
+    def __reduce__(self):
+        return type(self), (self.message,)
+
+
+def _decoded_by_draccus() -> bool:
+    frame = sys._getframe(1)
+    while frame is not None:
+        if frame.f_code is decode_dataclass.__code__:
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _listed(values: tuple[str, ...]) -> str:
+    return ", ".join(values)
+
+
+# The datasets (LeRobotDatasetMetadata) already checked by _check_dataset_being_loaded, with the
+# config settings they were checked for.
+_CHECKED_DATASETS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 @PreTrainedConfig.register_subclass("muvla")
@@ -119,9 +154,9 @@ class MUVLAConfig(PreTrainedConfig):
     rtg_gamma: float = 0.9
     rtg_lambda: float = 0.5
     reward_weighting: str = "softplus"  # softplus (paper) / none / exp (ablations)
-    reward_type: str = (
-        "progress4"  # what the stage-3 dataset's next.reward holds: progress4 / instant / turning
-    )  # (checked against the dataset's meta/muvla.json; "instant" uses RTG_t = R_t, one step)
+    # What the stage-3 dataset's next.reward holds: progress4 / instant / turning (checked against
+    # the dataset's meta/muvla.json; "instant" uses RTG_t = R_t, one step).
+    reward_type: str = "progress4"
 
     # ---- training speed: outputs of the frozen encoders (E_obs always, E_map in stages 2-3) per
     # dataset frame (the batch's "index"), reused when a frame comes back; least recently used out
@@ -162,17 +197,31 @@ class MUVLAConfig(PreTrainedConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        try:
+            self._check_values()
+        except ValueError as e:
+            if _decoded_by_draccus():
+                raise MUVLAConfigError(str(e)) from None
+            raise
+
+    def _check_values(self) -> None:
         if self.stage not in STAGES:
-            raise ValueError(f"--policy.stage={self.stage!r} is unknown; expected one of {STAGES}")
+            raise ValueError(
+                f"--policy.stage={self.stage!r} is unknown: expected one of {_listed(STAGES)} "
+                "(the paper's stages 1, 2, 3)"
+            )
         if self.reward_weighting not in REWARD_WEIGHTINGS:
             raise ValueError(
-                f"reward_weighting {self.reward_weighting!r}; expected one of {REWARD_WEIGHTINGS}"
+                f"--policy.reward_weighting={self.reward_weighting!r} is unknown: expected one of "
+                f"{_listed(REWARD_WEIGHTINGS)}"
             )
         if self.reward_type not in REWARD_TYPES:
-            raise ValueError(f"reward_type {self.reward_type!r}; expected one of {REWARD_TYPES}")
+            raise ValueError(
+                f"--policy.reward_type={self.reward_type!r} is unknown: expected one of {_listed(REWARD_TYPES)}"
+            )
         if not 1 <= self.n_action_steps <= self.chunk_size:
             raise ValueError(
-                f"n_action_steps ({self.n_action_steps}) must lie in [1, chunk_size={self.chunk_size}]"
+                f"--policy.n_action_steps={self.n_action_steps} must lie in [1, chunk_size={self.chunk_size}]"
             )
         if not (math.isfinite(self.action_temperature) and self.action_temperature >= 0):
             raise ValueError(
@@ -185,18 +234,24 @@ class MUVLAConfig(PreTrainedConfig):
                 f"got {self.stop_threshold}"
             )
         if self.feature_cache_mb < 0:
-            raise ValueError(f"feature_cache_mb must be >= 0, got {self.feature_cache_mb}")
+            raise ValueError(f"--policy.feature_cache_mb must be >= 0 (0: off), got {self.feature_cache_mb}")
         if self.n_history < 1:
-            raise ValueError(f"n_history must be >= 1, got {self.n_history}")
+            raise ValueError(f"--policy.n_history must be >= 1, got {self.n_history}")
         if not 0.0 <= self.text_loss_fraction <= 1.0:
-            raise ValueError(f"text_loss_fraction must lie in [0, 1], got {self.text_loss_fraction}")
+            raise ValueError(f"--policy.text_loss_fraction must lie in [0, 1], got {self.text_loss_fraction}")
         if self.stage == "map_understanding" and not self.use_map:
-            raise ValueError("stage 'map_understanding' needs the map, but use_map is False")
+            raise ValueError(
+                "stage 'map_understanding' needs the map, but --policy.use_map is false: "
+                "the 'map input off' ablation starts at stage behavior_cloning"
+            )
         if self.stage == "map_understanding" and not (self.use_description or self.use_cot):
-            raise ValueError("stage 'map_understanding' needs a text target: use_description or use_cot")
+            raise ValueError(
+                "stage 'map_understanding' needs a text target: --policy.use_description or --policy.use_cot"
+            )
         if self.rtg_horizon < 1 or not 0.0 < self.rtg_gamma <= 1.0:
             raise ValueError(
-                f"rtg_horizon >= 1 and rtg_gamma in (0, 1] needed, got {self.rtg_horizon}, {self.rtg_gamma}"
+                f"--policy.rtg_horizon >= 1 and --policy.rtg_gamma in (0, 1] needed, "
+                f"got {self.rtg_horizon}, {self.rtg_gamma}"
             )
 
     # ------------------------------------------------------------------ features
@@ -284,16 +339,46 @@ class MUVLAConfig(PreTrainedConfig):
     @property
     def observation_delta_indices(self) -> list[int]:
         """Frames t-n_history..t for every observation.* key (RGB history; map/text use [:, -1])."""
+        self._check_dataset_being_loaded()
         return list(range(-self.n_history, 1))
 
     @property
     def action_delta_indices(self) -> list[int]:
+        self._check_dataset_being_loaded()
         return list(range(self.chunk_size))
 
     @property
     def reward_delta_indices(self) -> list[int] | None:
         """Stage 3 reads R_t..R_{t+K-1} to form RTG_t; the other stages need no reward."""
         return list(range(self.rtg_horizon)) if self.stage == "reward_amplification" else None
+
+    def _check_dataset_being_loaded(self) -> None:
+        """Check the training dataset (lerobot_muvla/data/preflight.py) before LeRobot reads its
+        data files, whose errors name neither the feature nor the file. lerobot-train's make_dataset
+        asks ``resolve_delta_timestamps(cfg, ds_meta)`` for these indices right before it loads the
+        data, after its metadata: the plugin's only look at the dataset that early, so the caller's
+        ``ds_meta`` is read here. Once per dataset; MUVLAPolicy checks again with dataset_meta."""
+        caller = sys._getframe(2)
+        if caller.f_code.co_name != "resolve_delta_timestamps" or not str(
+            caller.f_globals.get("__name__", "")
+        ).startswith("lerobot."):
+            return
+        meta = caller.f_locals.get("ds_meta")
+        if meta is None:
+            return
+        key = (self.stage, self.use_map, self.use_description, self.use_cot)
+        try:
+            if key in _CHECKED_DATASETS.get(meta, ()):
+                return
+        except TypeError:  # not weak-referenceable: check every time
+            pass
+        from lerobot_muvla.data.preflight import check_training_dataset  # local: keeps config import light
+
+        check_training_dataset(self, meta)
+        try:
+            _CHECKED_DATASETS.setdefault(meta, set()).add(key)
+        except TypeError:
+            pass
 
     def network_kwargs(self) -> dict:
         """The MUVLANetworkConfig fields this config sets: every field the two share by name (so a

@@ -44,6 +44,7 @@ from lerobot_muvla.configuration_muvla import (
     RGB_KEY,
     MUVLAConfig,
 )
+from lerobot_muvla.data.preflight import check_training_dataset
 from lerobot_muvla.model.feature_cache import FrozenFeatureCache
 from lerobot_muvla.model.losses import expectile_loss, reward_weights, rtg_from_rewards
 from lerobot_muvla.model.network import EncodedFrames, EncodedMap, MUVLANetwork, MUVLANetworkConfig
@@ -65,6 +66,8 @@ class MUVLAPolicy(PreTrainedPolicy):
                 f"(type {kind!r}); load that checkpoint with its own policy class"
             )
         super().__init__(config)
+        if dataset_meta is not None:
+            check_training_dataset(config, dataset_meta)
         config.validate_features()
         self.config = config
         if dataset_meta is not None:
@@ -358,10 +361,11 @@ class MUVLAPolicy(PreTrainedPolicy):
 
     def returns_to_go(self, batch: dict[str, Tensor]) -> Tensor:
         """RTG_t (B,) from next.reward (B, K) and its pad mask (episode end)."""
-        if REWARD_KEY not in batch:
+        if not isinstance(batch.get(REWARD_KEY), Tensor):  # LeRobot's processor fills in 0.0 when absent
             raise KeyError(
-                f"stage 'reward_amplification' needs {REWARD_KEY!r} (R_t..R_t+K-1 through "
-                f"reward_delta_indices); the batch has {sorted(batch)}: train on the stage-3 dataset"
+                f"stage reward_amplification needs the dataset feature {REWARD_KEY!r} (R_t..R_t+K-1 through "
+                f"reward_delta_indices; built by dataset_scripts/build_stages.py as stage3); the batch has "
+                f"{sorted(k for k, v in batch.items() if isinstance(v, Tensor))}"
             )
         rewards = batch[REWARD_KEY].float()
         pad = batch.get(f"{REWARD_KEY}_is_pad")
@@ -471,7 +475,9 @@ class MUVLAPolicy(PreTrainedPolicy):
             inputs = self._inference_inputs(batch)
         return (
             self.model.generate_actions(
-                **inputs, temperature=self.config.action_temperature, stop_threshold=self.config.stop_threshold
+                **inputs,
+                temperature=self.config.action_temperature,
+                stop_threshold=self.config.stop_threshold,
             )
             .float()
             .unsqueeze(-1)

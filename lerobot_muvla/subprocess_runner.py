@@ -21,8 +21,16 @@ class SubprocessRunner:
     ``max_echo`` characters (a tool's JSON result) is echoed cut, with its length: the log keeps
     it whole."""
 
-    def __init__(self, every_s: float = 30.0, stream=None, max_echo: int = 300, throttle_lines: bool = False):
+    def __init__(
+        self,
+        every_s: float = 30.0,
+        stream=None,
+        max_echo: int = 300,
+        throttle_lines: bool = False,
+        clock=time.monotonic,
+    ):
         self.every_s = every_s
+        self.clock = clock
         self.stream = stream or sys.stdout
         self.max_echo = max_echo
         self.throttle_lines = throttle_lines
@@ -42,7 +50,9 @@ class SubprocessRunner:
             return proc.wait()
 
     def _pump(self, proc, f) -> None:
-        pending, last = b"", 0.0
+        # No echo yet: the first line always shows, whatever the clock's origin (monotonic time
+        # may start at boot, so a start at 0.0 silenced it on a machine up for less than every_s).
+        pending, last = b"", None
         fd = proc.stdout.fileno()
         while chunk := os.read(fd, 65536):
             f.write(chunk)
@@ -52,8 +62,9 @@ class SubprocessRunner:
             pending = parts.pop()
             for text, sep in zip(parts[::2], parts[1::2], strict=True):
                 line = text.decode(errors="replace").strip()
-                now = time.monotonic()
-                if line and ((sep == b"\n" and not self.throttle_lines) or now - last >= self.every_s):
+                now = self.clock()
+                due = last is None or now - last >= self.every_s
+                if line and ((sep == b"\n" and not self.throttle_lines) or due):
                     if len(line) > self.max_echo:
                         line = f"{line[: self.max_echo]} ... ({len(line)} characters, whole in the log)"
                     print(f"    | {line}", file=self.stream, flush=True)

@@ -23,7 +23,7 @@ def test_muvla_eval_json_and_rows(tmp_path, capsys):
     assert json.loads((tmp_path / "summary.json").read_text()) == summary
     assert (
         eval_main(
-            ["--agent", "oracle", "--first", "498", "--episodes", "5", "--json", "--out", str(tmp_path)]
+            ["--agent", "oracle", "--first", "498", "--episodes", "2", "--json", "--out", str(tmp_path)]
         )
         == 0
     )

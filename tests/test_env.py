@@ -79,9 +79,9 @@ def test_bad_actions_rejected(episodes, bad):
         env.step(bad)
 
 
-def test_float_actions_round_to_ids():
-    assert action_to_id(np.array([2.4], np.float32)) == 2
-    assert action_to_id(np.array([[0.6]])) == 1
+def test_float_actions_holding_an_id_map_to_it():
+    assert action_to_id(np.array([2.0], np.float32)) == 2
+    assert action_to_id(np.array([[1.0]])) == 1
     assert action_to_id(3) == 3
 
 

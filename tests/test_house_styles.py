@@ -167,9 +167,7 @@ def test_pinned_open_plan_file_matches_its_generator_for_the_first_houses(open_e
 
 
 @pytest.mark.slow
-def test_pinned_open_plan_file_regenerates_bit_identically(request):
-    if "slow" not in (request.config.getoption("markexpr") or ""):
-        pytest.skip("slow (about a minute): run with -m slow")
+def test_pinned_open_plan_file_regenerates_bit_identically():
     out = check_pinned_file(SPLIT, timeout=600)
     assert out.returncode == 0 and "identical" in out.stdout, out.stdout + out.stderr
 

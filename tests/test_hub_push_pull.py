@@ -228,6 +228,7 @@ def trained(hub, work, pushed_dataset) -> Path:
     return out / "checkpoints" / "last" / "pretrained_model"
 
 
+@pytest.mark.slow  # lerobot-eval from the hub (~15 s); the pushes and their failures stay in the default run
 def test_hub_checkpoint_pushed_by_lerobot_train_runs_with_lerobot_eval_by_repo_id(hub, work, trained):
     repo = hub.repo("model", POLICY)
     head = repo.commits[repo.branches["main"]]

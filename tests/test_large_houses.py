@@ -151,9 +151,7 @@ def test_pinned_val_large_file_matches_its_generator_for_the_first_house(large_e
 
 
 @pytest.mark.slow
-def test_pinned_val_large_file_regenerates_bit_identically(request):
-    if "slow" not in (request.config.getoption("markexpr") or ""):
-        pytest.skip("slow (about a minute): run with -m slow")
+def test_pinned_val_large_file_regenerates_bit_identically():
     out = check_pinned_file(SPLIT, timeout=600)
     assert out.returncode == 0 and "identical" in out.stdout, out.stdout + out.stderr
 

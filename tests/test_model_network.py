@@ -425,6 +425,7 @@ def test_choose_actions_greedy_and_sampled():
     assert hot[3] < 0.5 * torch.bincount(draws[:, 1], minlength=4)[3]  # lower temperature: sharper
 
 
+@pytest.mark.slow  # 3 600 sampled chunks (~35 s); the greedy agreement test stays in the default run
 def test_sampled_speculative_decoding_draws_from_the_sequential_distribution():
     net = tiny_network(seed=1)
     with torch.no_grad():  # make the chunk's distribution peaked and dependent on earlier actions

@@ -188,7 +188,21 @@ def test_frozen_parts_get_no_gradient_and_do_not_change():
     assert any(not torch.equal(params[n], before) for n, before in trained.items())
 
 
+def _weights_digest(policy) -> str:
+    """A hash of every parameter and buffer, bit for bit: what a save/load must keep exactly."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for name, tensor in sorted(policy.state_dict().items()):
+        digest.update(name.encode())
+        digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return digest.hexdigest()
+
+
 def test_save_load_fresh_process_gives_identical_actions(tmp_path):
+    """Weights come back bit-identical in a new process and act the same. The logits are compared
+    with a float32 tolerance: a child process may pick other matmul kernels (thread count, CPU
+    dispatch), which moves the last bits (seen: 3.7e-8) without changing what is computed."""
     policy = tiny_policy(seed=3)
     policy.eval()
     batch = train_batch(2, seed=2)
@@ -200,23 +214,26 @@ def test_save_load_fresh_process_gives_identical_actions(tmp_path):
     torch.save(logits, tmp_path / "logits.pt")
     code = f"""
 import json, torch
+torch.set_num_threads({torch.get_num_threads()})
 import lerobot_muvla.lerobot_plugin
 from lerobot_muvla.modeling_muvla import MUVLAPolicy
-from tests.test_policy import inference_obs
+from tests.test_policy import _weights_digest, inference_obs
 policy = MUVLAPolicy.from_pretrained({str(tmp_path / "ckpt")!r})
 batch = torch.load({str(tmp_path / "batch.pt")!r})
 _, logits = policy.model.generate_actions(**policy._model_inputs(batch), return_logits=True)
 ref = torch.load({str(tmp_path / "logits.pt")!r})
 policy.reset()
 actions = [policy.select_action(inference_obs(batch, t)).tolist() for t in range(4)]
-print(json.dumps({{"max_diff": (logits - ref).abs().max().item(), "actions": actions}}))
+print(json.dumps({{"max_diff": (logits - ref).abs().max().item(), "actions": actions,
+                  "digest": _weights_digest(policy)}}))
 """
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
     )
     assert out.returncode == 0, out.stderr[-3000:]
     result = json.loads(out.stdout.strip().splitlines()[-1])
-    assert result["max_diff"] == 0.0
+    assert result["digest"] == _weights_digest(policy)
+    assert result["max_diff"] <= 1e-5 * max(1.0, logits.abs().max().item())
     assert result["actions"] == actions
 
 

@@ -78,7 +78,8 @@ def checkpoint(tmp_path_factory) -> Path:
     return ckpt
 
 
-@pytest.mark.parametrize("temperature", ["0.0", "1.0"])
+# T = 1 is also run by test_muvla_eval_checkpoint_reports_sr_spl in the default suite.
+@pytest.mark.parametrize("temperature", ["0.0", pytest.param("1.0", marks=pytest.mark.slow)])
 def test_lerobot_eval_runs_the_trained_checkpoint(checkpoint, tmp_path, temperature):
     _run(
         [
@@ -117,6 +118,7 @@ def test_muvla_eval_checkpoint_reports_sr_spl(checkpoint):
     assert 0.0 <= summary["success"] <= 1.0 and 0.0 <= summary["spl"] <= 1.0
 
 
+@pytest.mark.slow  # two torchrun processes (~20 s)
 def test_lerobot_train_data_parallel_over_two_processes(tmp_path):
     """DDP wraps the policy (find_unused_parameters, as LeRobot sets it): the frozen parts, the
     optional text loss and the frozen-feature caches must all work under it."""

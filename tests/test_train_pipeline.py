@@ -50,6 +50,7 @@ def three_stages(tmp_path_factory):
     return data, out, res
 
 
+@pytest.mark.slow  # three lerobot-train runs (~40 s); tests/test_policy_train_eval.py keeps one in the default run
 def test_three_stages_continue_each_other_and_freeze_by_prefix(three_stages):
     _, out, res = three_stages
     ckpts = [stage_dir(out, "full", s) / "checkpoints" / "last" / "pretrained_model" for s in (1, 2, 3)]
@@ -69,6 +70,7 @@ def test_three_stages_continue_each_other_and_freeze_by_prefix(three_stages):
     assert "loss_cot" in log and "loss_rtg" in log and "--policy.path=" in log
 
 
+@pytest.mark.slow
 def test_rerun_skips_finished_stages_and_resumes_an_interrupted_one(three_stages):
     data, out, _ = three_stages
     stage3 = stage_dir(out, "full", 3)

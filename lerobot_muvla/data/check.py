@@ -1,8 +1,10 @@
-"""Validate a stage dataset and summarise it: features and dtypes, action ids, finite values,
-per-episode z-scored rewards, text present and equal to its token ids, episode metadata.
+"""Validate a stage dataset and summarise it: readable parquet files, meta/info.json against their
+columns, features and dtypes, action ids, finite values, per-episode z-scored rewards, text present
+and equal to its token ids, episode metadata.
 
 Reads the parquet files directly (images are only spot-checked), so it stays fast on big datasets.
-Every violation names the episode and the column.
+Every violation names the episode and the column; a file that cannot be read at all is an error
+naming the file (nothing else can be checked then).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 
 from lerobot_muvla.constants import ACTION_NAMES, NUM_ACTIONS
 from lerobot_muvla.data import features as F
+from lerobot_muvla.data.preflight import info_vs_data, parquet_files, read_footers
 from lerobot_muvla.data.rewards import rtg
 from lerobot_muvla.data.writer import BUILD_INFO
 
@@ -74,14 +77,19 @@ def check_features(features: dict, stage: str, build: dict) -> list[Violation]:
     return out
 
 
-def _read_frames(root: Path, features: dict) -> dict[str, np.ndarray]:
+def _read_frames(root: Path, features: dict, present: set[str] | None = None) -> dict[str, np.ndarray]:
+    """Every non-image feature's column; those missing from the files (present) are left out."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     files = sorted((root / "data").rglob("*.parquet"))
     if not files:
         raise FileNotFoundError(f"{root}: no data/*/*.parquet files")
-    cols = [k for k, s in features.items() if s["dtype"] not in ("image", "video")]
+    cols = [
+        k
+        for k, s in features.items()
+        if s["dtype"] not in ("image", "video") and (present is None or k in present)
+    ]
     table = pa.concat_tables([pq.read_table(f, columns=cols) for f in files])
     out = {}
     for k in cols:
@@ -108,8 +116,9 @@ def _spot_check_images(root: Path, features: dict) -> list[Violation]:
 
     out = []
     first = sorted((root / "data").rglob("*.parquet"))[0]
+    names = set(pq.ParquetFile(first).schema_arrow.names)
     for key, spec in features.items():
-        if spec["dtype"] != "image":
+        if spec["dtype"] != "image" or key not in names:
             continue
         cell = pq.read_table(first, columns=[key]).column(key)[0].as_py()
         try:
@@ -223,8 +232,15 @@ def check_dataset(root: str | Path, tokenizer=None) -> tuple[list[Violation], di
     features = info["features"]
     build = json.loads((root / BUILD_INFO).read_text()) if (root / BUILD_INFO).is_file() else {}
     stage = _stage_of(features, build)
+    # Footers first: a truncated file is a ValueError naming it, not pyarrow's error mid-read.
+    columns = read_footers(parquet_files(root, ("data", "meta")))
+    data_columns = {p: c for p, c in columns.items() if p.is_relative_to(root / "data")}
     violations = check_features(features, stage, build)
-    data = _read_frames(root, features)
+    violations += [
+        Violation(None, "meta/info.json", p) for p in info_vs_data(root, features, data_columns)[0]
+    ]
+    present = set().union(*data_columns.values()) if data_columns else None
+    data = _read_frames(root, features, present)
     violations += _spot_check_images(root, features)
     ep_files = sorted((root / "meta" / "episodes").rglob("*.parquet"))
     episodes = (

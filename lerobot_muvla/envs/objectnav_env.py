@@ -23,25 +23,60 @@ from lerobot_muvla.constants import (
     task_description,
 )
 from lerobot_muvla.sim.episodes import Episode, load_episodes, pinned_episode_file
-from lerobot_muvla.sim.simulator import ObjectNavSimulator, SensorConfig
+from lerobot_muvla.sim.simulator import ACTION_CHOICES, ACTION_IDS, ObjectNavSimulator, SensorConfig
 
 # Habitat's RL reward for ObjectNav: slack per step, geodesic progress, success bonus.
 SLACK_REWARD = -0.01
 SUCCESS_REWARD = 2.5
+_ACTION_ID_SET = frozenset(ACTION_IDS)  # 2.0 in it is True; NaN, 2.5, 7 and "2" are not
 
 
 def action_to_id(action) -> int:
-    """Habitat action id from what a policy hands over (int, or a float array of one element)."""
-    arr = np.asarray(action, dtype=np.float64).reshape(-1)
+    """Habitat action id from what a policy hands over: an int, an integral numpy scalar, or a
+    numeric array of one element holding an integral id (LeRobot sends float32 arrays of shape
+    (1,)). A string, a bool, None, 2.5 or NaN is an error naming it, never a guess."""
+    if type(action) is int:  # the common cases first: env.step is the hot loop
+        value = action
+    elif type(action) is np.ndarray and action.size == 1 and action.dtype.kind in "iuf":
+        value = action.item()
+    elif isinstance(action, np.integer):  # what numpy-drawing agents return
+        value = int(action)
+    else:
+        value = _scalar_action(action)
+    if value in _ACTION_ID_SET:
+        return int(value)
+    raise ValueError(_bad_action(action, _why_not_an_id(value)))
+
+
+def _scalar_action(action) -> int | float:
+    """The number held by anything else a caller may pass (np.int64, 2.0, a one-element tensor)."""
+    if action is None:
+        raise ValueError(_bad_action(action, "None is not an action id"))
+    if isinstance(action, str | bytes | bool | np.bool_):
+        raise ValueError(_bad_action(action, f"a {type(action).__name__} is not an action id"))
+    try:
+        arr = np.asarray(action)
+    except Exception:  # noqa: BLE001 - whatever it is, it is not an action id
+        arr = np.asarray(None)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(_bad_action(action, f"{type(action).__name__} of dtype {arr.dtype} is not numeric"))
     if arr.size != 1:
-        raise ValueError(f"action must hold exactly one action id, got shape {np.shape(action)}")
-    value = float(arr[0])
-    if not math.isfinite(value):
-        raise ValueError(f"action id is not finite: {value!r}")
-    action_id = int(round(value))
-    if not 0 <= action_id < NUM_ACTIONS:
-        raise ValueError(f"action id {value!r} rounds to {action_id}, outside 0..{NUM_ACTIONS - 1}")
-    return action_id
+        raise ValueError(_bad_action(action, f"it holds {arr.size} values (shape {arr.shape}), not one"))
+    return arr.item()
+
+
+def _why_not_an_id(value: int | float) -> str:
+    if isinstance(value, float) and not math.isfinite(value):
+        return "not a finite number"
+    if isinstance(value, float) and not value.is_integer():
+        return f"{value!r} is not a whole number"
+    return f"{value!r} is outside 0..{NUM_ACTIONS - 1}"
+
+
+def _bad_action(action, why: str) -> str:
+    shown = repr(action)
+    shown = shown if len(shown) <= 80 else shown[:77] + "..."
+    return f"invalid action {shown}: {why}; valid action ids: {ACTION_CHOICES}"
 
 
 class ObjectNavEnv(gym.Env):

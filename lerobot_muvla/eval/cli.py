@@ -1,6 +1,8 @@
 """``muvla-eval``: ObjectNav SR / SPL / SoftSPL / DTG of an agent on a split's pinned episodes.
 
-The last stdout line is one JSON object; per-episode rows go to --out as JSONL; progress on stderr.
+The last stdout line is one JSON object; per-episode rows go to --out as JSONL, appended as each
+episode ends (episodes.jsonl.partial until the run finishes); progress on stderr. Bad input (episode
+file, slice, checkpoint, --out) is one ``muvla-eval: error: ...`` line before any episode runs.
 """
 
 from __future__ import annotations
@@ -8,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from lerobot_muvla.eval.metrics import aggregate
 from lerobot_muvla.sim.episodes import EVAL_SPLITS, load_episodes, pinned_episode_file
@@ -22,7 +25,7 @@ def build_parser() -> argparse.ArgumentParser:
     who.add_argument(
         "--checkpoint",
         default=None,
-        help="a LeRobot policy checkpoint (lerobot-train output or pretrained_model)",
+        help="a MUVLA checkpoint (lerobot-train output, a checkpoint step or its pretrained_model)",
     )
     p.add_argument("--device", default="cpu", help="device of the --checkpoint policy")
     p.add_argument(
@@ -74,6 +77,56 @@ def split_policy_overrides(argv: list[str]) -> tuple[list[str], dict[str, str]]:
     return rest, overrides
 
 
+def fail(message: str, status: int = 2) -> int:
+    """Report a user error as argparse does (one ``muvla-eval: error: ...`` line on stderr)."""
+    print(f"muvla-eval: error: {message}", file=sys.stderr)
+    return status
+
+
+def select_episodes(episodes: list, first: int, count: int | None, source: str) -> list:
+    """episodes[first : first + count], all of them or an error naming the source, its size and the
+    valid range: a slice cut short would score fewer episodes than asked without a word."""
+    n = len(episodes)
+    if not 0 <= first < n:
+        raise ValueError(f"--first must lie in [0, {n - 1}], got {first}: {source} has {n} episodes")
+    if count is None:
+        return episodes[first:]
+    if count < 1:
+        raise ValueError(f"--episodes must be >= 1, got {count}")
+    if first + count > n:
+        raise ValueError(
+            f"--first {first} --episodes {count} asks for episodes {first}..{first + count - 1}, but "
+            f"{source} has {n} (0..{n - 1}); use --episodes {n - first} or fewer, or a smaller --first"
+        )
+    return episodes[first : first + count]
+
+
+def open_row_log(out: str):
+    """The RowLog of --out, created now so an unwritable folder fails before the first episode."""
+    from lerobot_muvla.eval.run import RowLog
+
+    try:
+        return RowLog(out)
+    except OSError as e:
+        blocker = next((p for p in (Path(out), *Path(out).parents) if p.exists()), None)
+        why = f"{blocker} is a file, not a folder" if blocker and not blocker.is_dir() else e.strerror or e
+        raise ValueError(
+            f"--out {out} cannot be written: {why}; give a folder that can be created and written"
+        ) from None
+
+
+def make_player(args, checkpoint, overrides: dict[str, str]):
+    """(agent, its name): the checked --checkpoint as a PolicyAgent, or the --agent."""
+    if checkpoint is None:
+        from lerobot_muvla.agents import make_agent
+
+        return make_agent(args.agent, seed=args.seed), args.agent
+    from lerobot_muvla.eval.policy_agent import PolicyAgent
+
+    agent = PolicyAgent(checkpoint, device=args.device, overrides=overrides, seed=args.seed)
+    return agent, agent.name
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -83,35 +136,35 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if overrides and args.checkpoint is None:
         parser.error(f"--policy.{next(iter(overrides))} needs --checkpoint")
-    from lerobot_muvla.agents import make_agent
-    from lerobot_muvla.eval.run import evaluate, write_rows
+    from lerobot_muvla.eval.policy_agent import check_checkpoint
+    from lerobot_muvla.eval.run import evaluate
 
+    # Every input is checked before the first episode (the slow policy load comes last).
     try:
-        episodes = load_episodes(args.episode_file or pinned_episode_file(args.split))
+        path = args.episode_file or pinned_episode_file(args.split)
+        where = f"episode file {path}" if args.episode_file else f"split {args.split!r} ({path})"
+        episodes = select_episodes(load_episodes(path), args.first, args.episodes, where)
+        checkpoint = check_checkpoint(args.checkpoint) if args.checkpoint is not None else None
+        log = open_row_log(args.out) if args.out else None
     except (FileNotFoundError, ValueError) as e:
-        print(f"muvla-eval: {e}", file=sys.stderr)
-        return 2
-    if not 0 <= args.first < len(episodes):
-        print(f"muvla-eval: --first must lie in [0, {len(episodes) - 1}], got {args.first}", file=sys.stderr)
-        return 2
-    episodes = episodes[args.first :]
-    if args.episodes is not None:
-        if args.episodes < 1:
-            print(f"muvla-eval: --episodes must be >= 1, got {args.episodes}", file=sys.stderr)
-            return 2
-        episodes = episodes[: args.episodes]
-    if args.checkpoint is not None:
-        from lerobot_muvla.eval.policy_agent import PolicyAgent
-
-        try:
-            agent = PolicyAgent(args.checkpoint, device=args.device, overrides=overrides, seed=args.seed)
-        except (FileNotFoundError, ValueError) as e:
-            print(f"muvla-eval: {e}", file=sys.stderr)
-            return 2
-        name = agent.name
-    else:
-        agent, name = make_agent(args.agent, seed=args.seed), args.agent
-    rows = evaluate(agent, episodes, width=args.width, height=args.height)
+        return fail(str(e))
+    try:
+        agent, name = make_player(args, checkpoint, overrides)
+    except (FileNotFoundError, ValueError) as e:  # e.g. a --policy.* value the config refuses
+        if log is not None:
+            log.close()
+        return fail(str(e))
+    try:
+        on_row = log.append if log is not None else None
+        rows = evaluate(agent, episodes, width=args.width, height=args.height, on_row=on_row)
+    except BaseException as e:
+        if log is not None:
+            log.close()
+            if log.n_rows:
+                print(f"muvla-eval: the {log.n_rows} finished episodes are in {log.path}", file=sys.stderr)
+        if isinstance(e, KeyboardInterrupt):
+            return fail("interrupted", status=130)
+        raise
     # Which episodes these are: a split's pinned file, or an explicit file (then no split is claimed).
     source = (
         {"split": args.split}
@@ -119,8 +172,13 @@ def main(argv: list[str] | None = None) -> int:
         else {"split": None, "episode_file": str(args.episode_file)}
     )
     summary = {"agent": name, **source, "first": args.first, **aggregate(rows)}
-    if args.out:
-        write_rows(args.out, rows, summary)
+    write_error = None
+    if log is not None:
+        try:
+            log.finish(summary)
+        except OSError as e:
+            rows_at = log.path if log.path.exists() else log.out / "episodes.jsonl"
+            write_error = f"writing {args.out} failed ({e}); the episode rows are in {rows_at}"
     if not args.json:
         label = args.split if args.episode_file is None else str(args.episode_file)
         print(
@@ -128,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
             f"SPL {summary['spl']:.3f}  SoftSPL {summary['soft_spl']:.3f}  DTG {summary['distance_to_goal']:.2f} m"
         )
     print(json.dumps(summary, sort_keys=True))
-    return 0
+    return fail(write_error, status=1) if write_error else 0
 
 
 if __name__ == "__main__":

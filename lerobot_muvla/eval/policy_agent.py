@@ -8,22 +8,78 @@ SPL / SoftSPL / DTG through the same metrics loop as the non-learned agents.
 from __future__ import annotations
 
 import copy
+import json
 from pathlib import Path
 
 import numpy as np
+
+CHECKPOINT_LAYOUT = "config.json, model.safetensors, policy_preprocessor.json, policy_postprocessor.json"
+WHAT_TO_GIVE = (
+    "give a lerobot-train --output_dir, one of its checkpoints/<step>/ folders or a pretrained_model/"
+)
+RECOPY = "copy the whole pretrained_model folder lerobot-train wrote again (or retrain)"
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
     """A lerobot-train output dir, a checkpoint step dir, or a pretrained_model dir -> the dir holding
     config.json + model.safetensors."""
     p = Path(path)
-    for candidate in (p, p / "pretrained_model", p / "checkpoints" / "last" / "pretrained_model"):
+    candidates = (p, p / "pretrained_model", p / "checkpoints" / "last" / "pretrained_model")
+    for candidate in candidates:
         if (candidate / "config.json").is_file() and (candidate / "model.safetensors").is_file():
             return candidate
+    if not p.exists():
+        raise FileNotFoundError(f"no policy checkpoint at {p}: no such file or folder; {WHAT_TO_GIVE}")
+    for candidate in candidates:
+        for have, lacks in (("config.json", "model.safetensors"), ("model.safetensors", "config.json")):
+            if (candidate / have).is_file():
+                raise FileNotFoundError(
+                    f"no policy checkpoint at {p}: {candidate} has {have} but no {lacks}; {RECOPY}"
+                )
     raise FileNotFoundError(
-        f"no policy checkpoint at {p}: expected config.json and model.safetensors in it, in "
-        f"{p / 'pretrained_model'} or in {p / 'checkpoints' / 'last' / 'pretrained_model'}"
+        f"no policy checkpoint at {p}: no config.json and model.safetensors in it, in "
+        f"{p / 'pretrained_model'} or in {p / 'checkpoints' / 'last' / 'pretrained_model'}; {WHAT_TO_GIVE}"
     )
+
+
+def check_checkpoint(path: str | Path, policy_type: str = "muvla") -> Path:
+    """resolve_checkpoint, then what loading would otherwise fail on with a traceback, in a fraction
+    of a second and before any episode runs: config.json not JSON or of another policy type, a
+    missing processor file, a truncated or corrupt weights file. Errors name the file."""
+    ckpt = resolve_checkpoint(path)
+    config_path = ckpt / "config.json"
+    try:
+        config = json.loads(config_path.read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{config_path} is not valid JSON ({e}); {RECOPY}") from None
+    found = config.get("type") if isinstance(config, dict) else None
+    if not isinstance(found, str):
+        raise ValueError(f'{config_path} names no policy type (no "type" key): not a LeRobot policy config')
+    if found != policy_type:
+        article = "an" if found[:1] in tuple("aeiou") else "a"
+        raise ValueError(
+            f"{config_path} is {article} {found.upper()} checkpoint (type {found!r}), not "
+            f"{policy_type.upper()}; give a {policy_type.upper()} checkpoint"
+        )
+    for weights in sorted(ckpt.glob("*.safetensors")):
+        check_safetensors(weights)
+    for name in ("policy_preprocessor.json", "policy_postprocessor.json"):
+        if not (ckpt / name).is_file():
+            raise FileNotFoundError(
+                f"{ckpt} has no {name} (a checkpoint holds {CHECKPOINT_LAYOUT}); {RECOPY}"
+            )
+    return ckpt
+
+
+def check_safetensors(path: Path) -> None:
+    """A ValueError naming path when its header or size is not that of a whole safetensors file."""
+    from safetensors import SafetensorError, safe_open
+
+    try:
+        with safe_open(str(path), framework="numpy"):
+            pass
+    except (SafetensorError, OSError) as e:
+        raise ValueError(f"{path} is truncated or corrupt ({e}); {RECOPY}") from None
 
 
 def apply_overrides(config, overrides: dict[str, str]) -> None:
@@ -72,14 +128,18 @@ class PolicyAgent:
         overrides: dict[str, str] | None = None,
         seed: int = 0,
     ):
-        self.path = resolve_checkpoint(checkpoint)  # fail fast, before the slow imports
+        self.path = check_checkpoint(checkpoint)  # fail fast, before the slow imports
+        import draccus
         import torch
         from lerobot.configs import PreTrainedConfig
         from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
         import lerobot_muvla.lerobot_plugin  # noqa: F401  (registers muvla, its processor steps)
 
-        config = PreTrainedConfig.from_pretrained(self.path)
+        try:
+            config = PreTrainedConfig.from_pretrained(self.path)
+        except draccus.utils.DraccusException as e:  # a field of another version, a mistyped value
+            raise ValueError(f"{self.path / 'config.json'} does not decode as a MUVLA config: {e}") from None
         config.device = device
         apply_overrides(config, overrides or {})
         torch.manual_seed(seed)

@@ -14,6 +14,7 @@ import math
 import os
 import sys
 import tempfile
+import zlib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -185,26 +186,68 @@ def save_episodes(path: str | os.PathLike, episodes: list[Episode], meta: dict |
         raise
 
 
+class EpisodeFileError(ValueError):
+    """An episode file that is there but unreadable (truncated, corrupt, not an episode file): the
+    message names the file and the make_episodes.py command that writes it again."""
+
+
+def regenerate_hint(path: Path) -> str:
+    """How to write the episode file at path again: its split's command for a pinned file name."""
+    for split in EVAL_SPLITS:
+        if path.name == f"objectnav_{split}.json.gz":
+            return f"regenerate it with: python envs/make_episodes.py --split {split} --out {path}"
+    return (
+        f"regenerate it with: python envs/make_episodes.py --out {path} and the --split, --houses, "
+        "--per-house, --seed and --first-house it was made with"
+    )
+
+
+def _read_episode_doc(path: Path):
+    """The parsed JSON of a gzip'd episode file; a truncated or corrupt file is an EpisodeFileError."""
+    try:
+        with gzip.open(path, "rb") as f:
+            raw = f.read()
+    except EOFError as e:
+        raise EpisodeFileError(
+            f"episode file {path} is truncated (its gzip stream ends early); {regenerate_hint(path)}"
+        ) from e
+    except (gzip.BadGzipFile, zlib.error) as e:
+        raise EpisodeFileError(
+            f"episode file {path} is corrupt (not a readable gzip file: {e}); {regenerate_hint(path)}"
+        ) from e
+    except OSError as e:
+        raise EpisodeFileError(f"episode file {path} cannot be read: {e}") from e
+    try:
+        return json.loads(raw)
+    except ValueError as e:  # JSONDecodeError, UnicodeDecodeError
+        raise EpisodeFileError(
+            f"episode file {path} is corrupt (gzip'd, but not JSON: {e}); {regenerate_hint(path)}"
+        ) from e
+
+
 def load_episodes(path: str | os.PathLike) -> list[Episode]:
     """Read an episode file, with errors that name the file and the offending entry."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"episode file not found: {path}")
-    try:
-        with gzip.open(path, "rt") as f:
-            doc = json.load(f)
-    except (OSError, json.JSONDecodeError) as e:
-        raise ValueError(f"episode file {path} is not gzip'd JSON: {e}") from e
-    if doc.get("version") != EPISODE_FILE_VERSION or "episodes" not in doc:
-        raise ValueError(f"episode file {path}: expected version {EPISODE_FILE_VERSION} with 'episodes'")
+    doc = _read_episode_doc(path)
+    if (
+        not isinstance(doc, dict)
+        or doc.get("version") != EPISODE_FILE_VERSION
+        or not isinstance(doc.get("episodes"), list)
+    ):
+        raise EpisodeFileError(
+            f"episode file {path} is not an episode file: expected a JSON object with version "
+            f"{EPISODE_FILE_VERSION} and an 'episodes' list; {regenerate_hint(path)}"
+        )
     episodes = []
     for i, row in enumerate(doc["episodes"]):
         try:
             episodes.append(Episode(**row))
-        except TypeError as e:
-            raise ValueError(f"episode file {path}: entry {i} has bad fields: {e}") from e
+        except (TypeError, ValueError) as e:
+            raise EpisodeFileError(f"episode file {path}: entry {i} has bad fields: {e}") from e
     if not episodes:
-        raise ValueError(f"episode file {path} holds no episodes")
+        raise EpisodeFileError(f"episode file {path} holds no episodes")
     return episodes
 
 

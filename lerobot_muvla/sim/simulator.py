@@ -30,6 +30,10 @@ from lerobot_muvla.eval import metrics
 from lerobot_muvla.sim.episodes import Episode
 from lerobot_muvla.sim.world import World, load_world
 
+ACTION_IDS = (ACTION_STOP, ACTION_MOVE_FORWARD, ACTION_TURN_LEFT, ACTION_TURN_RIGHT)
+# "0 (stop), 1 (move_forward), ...": what an error about a bad action lists as the valid choices.
+ACTION_CHOICES = ", ".join(f"{i} ({ACTION_NAMES[i]})" for i in ACTION_IDS)
+
 
 def wrap_angle(a: float) -> float:
     """Angle in (-pi, pi]."""
@@ -105,8 +109,12 @@ class ObjectNavSimulator:
             raise RuntimeError("call reset(episode) before step()")
         if self.done:
             raise RuntimeError("episode is over (STOP called or step limit reached); call reset()")
-        if action not in (ACTION_STOP, ACTION_MOVE_FORWARD, ACTION_TURN_LEFT, ACTION_TURN_RIGHT):
-            raise ValueError(f"action {action!r} is not a Habitat ObjectNav action id {list(range(4))}")
+        # A bool equals 0 or 1, so `in` alone would take True for move_forward.
+        if action not in ACTION_IDS or isinstance(action, bool | np.bool_):
+            raise ValueError(
+                f"action {action!r} ({type(action).__name__}) is not a Habitat ObjectNav action id; "
+                f"valid ids: {ACTION_CHOICES}"
+            )
         self.num_steps += 1
         self.collided = False
         if action == ACTION_STOP:
@@ -176,4 +184,4 @@ class ObjectNavSimulator:
         }
 
 
-__all__ = ["ObjectNavSimulator", "SensorConfig", "wrap_angle", "ACTION_NAMES"]
+__all__ = ["ObjectNavSimulator", "SensorConfig", "wrap_angle", "ACTION_NAMES", "ACTION_CHOICES", "ACTION_IDS"]
