@@ -12,6 +12,7 @@ from lerobot_muvla import (
     configuration_muvla,  # noqa: F401  (registers --policy.type=muvla)
     processor_muvla,  # noqa: F401  (registers the muvla/* processor steps)
 )
+from lerobot_muvla.data import window_reader
 from lerobot_muvla.envs import objectnav_config  # noqa: F401  (registers --env.type=objectnav)
 
 BROKEN_TORCHCODEC = "'torchcodec' is installed but cannot be loaded"
@@ -52,3 +53,4 @@ def quiet_torchcodec_warnings() -> None:
 
 
 quiet_torchcodec_warnings()
+window_reader.install()  # our datasets' training samples read their window once

@@ -37,6 +37,22 @@ def _policy(args) -> dict:
     return run_policy_benchmark(seconds=args.seconds, checkpoint=args.checkpoint)
 
 
+def _train(args) -> dict:
+    from lerobot_muvla.bench.train_bench import run_train_benchmark
+
+    return run_train_benchmark(
+        stage=args.stage,
+        dataset=args.dataset,
+        steps=tuple(args.steps),
+        batch_size=args.batch_size,
+        num_workers=args.num_workers,
+        extra=args.lerobot_args,
+        seconds=args.seconds,
+        keep=args.keep,
+        reader=args.reader,
+    )
+
+
 SUBCOMMANDS = {
     "sim": (_sim, "simulator: steps_per_s, render_fps_128, render_fps_640x480, reset_ms"),
     "mapping": (_mapping, "semantic map: update_ms, egomap_ms, obstacle_iou, explored_iou, category_recall"),
@@ -45,6 +61,11 @@ SUBCOMMANDS = {
     "policy": (
         _policy,
         "MUVLA policy, default config: infer_ms (one decision, mapping included), train_samples_per_s",
+    ),
+    "train": (
+        _train,
+        "the real lerobot-train rate of one stage on a built dataset (two runs inside the first epoch), "
+        "beside the model-only rate",
     ),
 }
 
@@ -58,12 +79,45 @@ def build_parser() -> argparse.ArgumentParser:
     for name, (_, help_text) in SUBCOMMANDS.items():
         sp = sub.add_parser(name, help=help_text)
         sp.add_argument("--json", action="store_true", help="print only the JSON result")
-        sp.add_argument("--seconds", type=float, default=3.0, help="time per timed section")
+        sp.add_argument(
+            "--seconds", type=float, default=10.0 if name == "train" else 3.0, help="time per timed section"
+        )
         if name == "policy":
             sp.add_argument(
                 "--checkpoint",
                 default=None,
                 help="time a trained policy's decisions (pretrained_model folder) instead of the default config's",
+            )
+        if name == "train":
+            sp.add_argument(
+                "--stage",
+                required=True,
+                choices=("map_understanding", "behavior_cloning", "reward_amplification"),
+            )
+            sp.add_argument(
+                "--dataset", required=True, help="the stage's dataset folder (build_stages.py OUT/stageN)"
+            )
+            sp.add_argument(
+                "--steps",
+                type=int,
+                nargs=2,
+                default=(5, 25),
+                metavar=("SHORT", "LONG"),
+                help="the two run lengths, both inside the first epoch (default 5 25)",
+            )
+            sp.add_argument("--batch-size", type=int, default=32)
+            sp.add_argument(
+                "--num-workers", type=int, default=None, help="DataLoader workers (default: lerobot-train's)"
+            )
+            sp.add_argument("--keep", default=None, help="keep both runs' output folders here")
+            sp.add_argument(
+                "--reader",
+                choices=("window", "plain"),
+                default="window",
+                help="lerobot-train's dataset reader: lerobot_muvla's window reader (default) or LeRobot's own",
+            )
+            sp.add_argument(
+                "lerobot_args", nargs="*", help="after --: more lerobot-train flags for both runs"
             )
     return p
 
