@@ -19,6 +19,7 @@ import sys
 from lerobot_muvla.data.features import STAGES
 from lerobot_muvla.data.rewards import REWARD_TYPES
 from lerobot_muvla.data.stages import BuildConfig, build_stages
+from lerobot_muvla.data.writer import WRITERS
 
 
 def _sources(text: str | None) -> list[str] | None:
@@ -51,6 +52,19 @@ def build_parser() -> argparse.ArgumentParser:
     for s in STAGES:
         p.add_argument(f"--{s}-sources", default=None, help=f"comma list of source or agent names for {s}")
     p.add_argument("--workers", type=int, default=3, help="stages built in parallel processes (default 3)")
+    p.add_argument(
+        "--image-workers",
+        type=int,
+        default=0,
+        help="processes encoding each stage's PNGs and image statistics (default 0: the stage's own)",
+    )
+    p.add_argument(
+        "--writer",
+        choices=WRITERS,
+        default="fast",
+        help="fast: LeRobot's files written directly (default); lerobot: LeRobot's add_frame/save_episode "
+        "(the reference, ~10x slower, same dataset)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace existing stage folders")
     p.add_argument("--no-check", action="store_true", help="skip check.py and the dataset cards")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -87,6 +101,8 @@ def main(argv: list[str] | None = None) -> int:
             overwrite=args.overwrite,
             progress=not args.no_progress,
             workers=args.workers,
+            image_workers=args.image_workers,
+            writer=args.writer,
             command="python dataset_scripts/build_stages.py " + " ".join(shlex.quote(a) for a in argv),
         )
         report = build_stages(cfg)

@@ -281,15 +281,19 @@ def test_scripts_have_help(capsys):
 
 
 def test_skipping_text_id_statistics_writes_the_same_dataset(fx, tmp_path, monkeypatch):
-    """The writer stops LeRobot from computing per-episode statistics of the token-id features
-    (dropped afterwards anyway; most of the build's time): same data, same stats, same episodes."""
+    """The LeRobot writer stops LeRobot from computing per-episode statistics of the token-id
+    features (dropped afterwards anyway; most of its build time): same data, stats and episodes."""
     import contextlib
 
     import lerobot_muvla.data.writer as writer
 
     def build(out):
         cfg = BuildConfig(
-            trajectories=[str(fx["trajectories"])], out=str(out), stages=("stage2",), progress=False
+            trajectories=[str(fx["trajectories"])],
+            out=str(out),
+            stages=("stage2",),
+            progress=False,
+            writer="lerobot",
         )
         return Path(build_stages(cfg)["stage2"]["root"])
 

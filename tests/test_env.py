@@ -97,7 +97,7 @@ def test_stop_terminates_and_step_limit_truncates(episodes):
     assert trunc and not term
 
 
-@pytest.mark.parametrize("use_async", [False, True])
+@pytest.mark.parametrize("use_async", [False, pytest.param(True, marks=pytest.mark.slow)])  # async: ~8 s
 def test_lerobot_builds_vector_envs(episode_file, use_async):
     cfg = ObjectNavEnvConfig(episode_file=episode_file)
     assert cfg.gym_id == GYM_ID and GYM_ID in gym.registry

@@ -122,6 +122,7 @@ def test_unknown_stage_is_named_by_lerobot_trains_command_line_parse(monkeypatch
 
 
 # ----------------------------------------------------------------------------- 2. stage 3 on stage 2
+@pytest.mark.slow  # a lerobot-train run (~11 s); the policy-level test below stays in the default run
 def test_stage3_on_a_stage2_dataset_names_next_reward_in_lerobot_train(stage2, tmp_path):
     """Before: AttributeError: 'float' object has no attribute 'float' at step 0."""
     out = subprocess.run(

@@ -101,8 +101,10 @@ def in_process_rates(flags: list[str], batch_size: int, n_batches: int, seconds:
     lerobot-train runs and the dataset, policy and pre-processor built as lerobot-train builds them:
     data only (LeRobotDataset items, delta indices and decoding included, one process; with
     LeRobot's own reader and with lerobot_muvla's window reader, data/window_reader.py) and model
-    only (forward + backward + optimizer step on real batches held in memory, the frozen-feature
-    caches off, as in a first epoch)."""
+    only (forward + backward + optimizer step on real batches held in memory, each used once as in
+    a first epoch: the frozen-feature caches only hit where a frame recurs as another sample's
+    history, as they do in lerobot-train's first epoch). ``seconds`` is split between the two data
+    measurements; the model one times ``n_batches - 1`` steps after a warm-up step."""
     import draccus
     import torch
     from lerobot.configs.train import TrainPipelineConfig
@@ -111,7 +113,7 @@ def in_process_rates(flags: list[str], batch_size: int, n_batches: int, seconds:
 
     import lerobot_muvla.lerobot_plugin  # noqa: F401
 
-    cfg = draccus.parse(TrainPipelineConfig, args=[*flags, "--policy.feature_cache_mb=0"])
+    cfg = draccus.parse(TrainPipelineConfig, args=flags)
     cfg.validate()
     ds = make_dataset(cfg)
     policy = make_policy(cfg.policy, ds_meta=ds.meta)
@@ -139,13 +141,11 @@ def in_process_rates(flags: list[str], batch_size: int, n_batches: int, seconds:
         optimizer.step()
 
     step(batches[0])  # warm-up: allocator, lazy modules
-    times, i = [], 0
-    deadline = time.perf_counter() + seconds
-    while time.perf_counter() < deadline or len(times) < 3:
+    times = []
+    for batch in batches[1:]:  # each batch once, as in a first epoch: no repeats to hit the caches
         t = time.perf_counter()
-        step(batches[i % len(batches)])
+        step(batch)
         times.append(time.perf_counter() - t)
-        i += 1
     return {
         "data_only_samples_per_s_one_core": round(data_plain, 1),
         "data_only_window_reader_samples_per_s_one_core": None
@@ -167,6 +167,7 @@ def run_train_benchmark(
     seconds: float = 10.0,
     keep: str | None = None,
     reader: str = "window",
+    model_batches: int = 12,
 ) -> dict:
     """See the module docstring. ``extra`` goes to both lerobot-train runs (e.g. --policy.path=...);
     ``keep`` keeps both runs' output folders there instead of a temporary folder; ``reader`` "plain"
@@ -198,7 +199,7 @@ def run_train_benchmark(
         flags = lerobot_train_command(
             stage, root, long, batch_size, num_workers, work / "model_only", extra or []
         )
-        model_only = in_process_rates(flags[1:], batch_size, n_batches=4, seconds=seconds)
+        model_only = in_process_rates(flags[1:], batch_size, n_batches=model_batches, seconds=seconds)
     finally:
         if not keep:
             shutil.rmtree(work, ignore_errors=True)

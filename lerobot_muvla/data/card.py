@@ -94,11 +94,30 @@ def card_markdown(summary: dict, build: dict, violations: list) -> str:
     return "\n".join(lines)
 
 
-def write_card(root: str | os.PathLike, summary: dict, build: dict, violations: list) -> Path:
-    from lerobot.datasets.utils import create_lerobot_dataset_card
+def lerobot_card(tags: list[str], **kwargs):
+    """LeRobot 0.6.1's ``create_lerobot_dataset_card`` (no dataset_info), without importing
+    ``lerobot.datasets`` (~7 s: torch and transformers come with it): its template file and the
+    same huggingface_hub calls."""
+    import importlib.util
 
+    from huggingface_hub import DatasetCard, DatasetCardData
+
+    spec = importlib.util.find_spec("lerobot")
+    if spec is None or not spec.submodule_search_locations:
+        raise ModuleNotFoundError("lerobot is not installed")
+    template = Path(next(iter(spec.submodule_search_locations))) / "datasets" / "card_template.md"
+    card_data = DatasetCardData(
+        license=kwargs.get("license"),
+        tags=["LeRobot", *tags],
+        task_categories=["robotics"],
+        configs=[{"config_name": "default", "data_files": "data/*/*.parquet"}],
+    )
+    return DatasetCard.from_template(card_data=card_data, template_str=template.read_text(), **kwargs)
+
+
+def write_card(root: str | os.PathLike, summary: dict, build: dict, violations: list) -> Path:
     root = Path(root)
-    card = create_lerobot_dataset_card(
+    card = lerobot_card(
         tags=["muvla", "objectnav", "navigation", "simulation"],
         dataset_description=card_markdown(summary, build, violations),
         license="apache-2.0",

@@ -120,7 +120,7 @@ def _spot_check_images(root: Path, features: dict) -> list[Violation]:
     for key, spec in features.items():
         if spec["dtype"] != "image" or key not in names:
             continue
-        cell = pq.read_table(first, columns=[key]).column(key)[0].as_py()
+        cell = pq.ParquetFile(first).read_row_group(0, columns=[key]).column(key)[0].as_py()
         try:
             im = Image.open(io.BytesIO(cell["bytes"]))
             arr = np.asarray(im)
@@ -210,7 +210,7 @@ def _episode_checks(ep: int, rows: np.ndarray, data: dict, meta: dict, build: di
                     )
                 )
             if tok is not None and text_key in data and not empty:
-                enc = tok(list(data[text_key][rows]), add_special_tokens=False)["input_ids"]
+                enc = _encoded(tok, list(data[text_key][rows]))
                 length = ids.shape[1]
                 for i, e in enumerate(enc):
                     e = e[:length]
@@ -218,6 +218,13 @@ def _episode_checks(ep: int, rows: np.ndarray, data: dict, meta: dict, build: di
                         out.append(Violation(ep, ids_key, f"ids at frame {i} do not encode {text_key}"))
                         break
     return out
+
+
+def _encoded(tok, texts: list[str]) -> list[list[int]]:
+    """Token ids of each text, each distinct text tokenised once (stop clips repeat their texts)."""
+    distinct = list(dict.fromkeys(texts))
+    ids = dict(zip(distinct, tok(distinct, add_special_tokens=False)["input_ids"], strict=True))
+    return [ids[t] for t in texts]
 
 
 def check_dataset(root: str | Path, tokenizer=None) -> tuple[list[Violation], dict]:

@@ -14,26 +14,20 @@ from pathlib import Path
 FIXTURE_MIX = "oracle=0.2,oracle+missed=0.3,oracle+eps:0.3=0.5"
 
 
-def build_fixture(
-    root: str | os.PathLike,
+def collect_fixture(
+    out: str | os.PathLike,
     n_episodes: int = 3,
     max_steps: int = 30,
     mix: str = FIXTURE_MIX,
     seed: int = 0,
     first_house: int = 0,
-    stages: tuple[str, ...] = ("stage1", "stage2", "stage3"),
-    description_tokens: int | None = None,
-    cot_tokens: int | None = None,
-) -> dict[str, Path]:
-    """Collect into root/trajectories and build root/stages/<stage>; returns their paths."""
+) -> Path:
+    """Collect the fixture's trajectories into ``out``; returns it."""
     from lerobot_muvla.data.collect import CollectConfig, collect
-    from lerobot_muvla.data.stages import BuildConfig, build_stages
 
-    root = Path(root)
-    traj = root / "trajectories"
     collect(
         CollectConfig(
-            out=str(traj),
+            out=str(out),
             episodes=n_episodes,
             seed=seed,
             mix=mix,
@@ -44,6 +38,26 @@ def build_fixture(
             progress=False,
         )  # fmt: skip
     )
+    return Path(out)
+
+
+def build_fixture(
+    root: str | os.PathLike,
+    n_episodes: int = 3,
+    max_steps: int = 30,
+    mix: str = FIXTURE_MIX,
+    seed: int = 0,
+    first_house: int = 0,
+    stages: tuple[str, ...] = ("stage1", "stage2", "stage3"),
+    description_tokens: int | None = None,
+    cot_tokens: int | None = None,
+    writer: str = "fast",
+) -> dict[str, Path]:
+    """Collect into root/trajectories and build root/stages/<stage>; returns their paths."""
+    from lerobot_muvla.data.stages import BuildConfig, build_stages
+
+    root = Path(root)
+    traj = collect_fixture(root / "trajectories", n_episodes, max_steps, mix, seed, first_house)
     report = build_stages(
         BuildConfig(
             trajectories=[str(traj)],
@@ -54,6 +68,7 @@ def build_fixture(
             description_tokens=description_tokens,
             cot_tokens=cot_tokens,
             command="build_fixture",
+            writer=writer,
         )  # fmt: skip
     )
     return {"trajectories": traj, **{s: Path(r["root"]) for s, r in report.items()}}

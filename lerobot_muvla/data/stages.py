@@ -31,7 +31,7 @@ from lerobot_muvla.data.trajectory import (
     load_texts,
     load_trajectory,
 )
-from lerobot_muvla.data.writer import EpisodeFrames, write_dataset
+from lerobot_muvla.data.writer import WRITERS, EpisodeFrames, write_dataset
 
 
 @dataclass
@@ -55,6 +55,8 @@ class BuildConfig:
     progress: bool = True
     command: str = ""
     workers: int = 1  # stages built in parallel processes (at most 3)
+    writer: str = "fast"  # "lerobot": LeRobot's add_frame/save_episode, the reference (same dataset)
+    image_workers: int = 0  # processes encoding each stage's images (fast writer; 0: the stage's own)
 
     def __post_init__(self) -> None:
         bad = [s for s in self.stages if s not in F.STAGES]
@@ -66,6 +68,10 @@ class BuildConfig:
             raise ValueError("need at least one --trajectories folder")
         if self.workers < 1:
             raise ValueError(f"--workers must be >= 1, got {self.workers}")
+        if self.image_workers < 0:
+            raise ValueError(f"--image-workers must be >= 0, got {self.image_workers}")
+        if self.writer not in WRITERS:
+            raise ValueError(f"--writer {self.writer!r}: expected one of {WRITERS}")
         if not (self.with_cot or self.with_description) and "stage1" in self.stages:
             raise ValueError("--no-cot and --no-description together leave stage1 without a target")
 
@@ -193,11 +199,6 @@ def with_history_only(cols: dict, leading: int) -> dict:
     return {**cols, F.HISTORY_ONLY: flags}
 
 
-def clip_columns(cols: dict, frames: int) -> dict:
-    """The last ``frames`` frames of an episode's columns (next.done stays on the last one)."""
-    return {k: v[-frames:] for k, v in cols.items()}
-
-
 # ------------------------------------------------------------------------------ build
 def text_lengths(index: TrajectoryIndex, ids: list[int], cfg: BuildConfig, tokenizer) -> dict[str, int]:
     fixed = {"description": cfg.description_tokens, "cot": cfg.cot_tokens}
@@ -277,6 +278,8 @@ def build_stage(cfg: BuildConfig, stage: str, index: TrajectoryIndex, lengths: d
         overwrite=cfg.overwrite,
         progress=f"build {stage}" if cfg.progress else None,
         total=n_eps,
+        writer=cfg.writer,
+        image_workers=cfg.image_workers,
     )
     _update_build_info(root, {"truncated_texts": dict(texts.truncated)})
     return {
@@ -303,10 +306,14 @@ def _stage_episodes(stage, index, ids, texts, cfg, stop):
         "stage3": lambda tr: stage3_columns(tr, texts, cfg),
     }[stage]
     position: dict[int, int] = {}
+    truncated: dict[int, dict[str, int]] = {}  # texts of each trajectory cut to the id length
     for n, i in enumerate(ids):
         traj = load_trajectory(index.files[i])
         position[i] = n
-        yield EpisodeFrames(columns(traj), traj.meta["task"], episode_row(traj.meta))
+        before = dict(texts.truncated)
+        cols = columns(traj)
+        truncated[i] = {k: texts.truncated[k] - before[k] for k in before}
+        yield EpisodeFrames(cols, traj.meta["task"], episode_row(traj.meta))
     if stop is None or stop.copies == 0:
         return
     for i in ids:
@@ -314,9 +321,13 @@ def _stage_episodes(stage, index, ids, texts, cfg, stop):
             continue
         traj = load_trajectory(index.files[i])
         clip_len = min(stop.clip_frames, len(traj))
-        clip = clip_columns(columns(traj), clip_len)
+        before = dict(texts.truncated)
+        clip = columns(traj.tail(clip_len))  # == the last clip_len frames of columns(traj)
+        # truncated_texts counts every tokenised trajectory: the clips' once more, whole.
+        texts.truncated = {k: before[k] + truncated[i][k] for k in before}
         if stage == "stage2":
             clip = with_history_only(clip, history_only_frames(clip_len))
+        # One columns object for all copies: the writer encodes and measures the clip once.
         for _ in range(stop.copies):
             yield EpisodeFrames(clip, traj.meta["task"], episode_row(traj.meta, True, position[i]))
 
@@ -340,7 +351,7 @@ def build_info(stage, cfg: BuildConfig, index: TrajectoryIndex, lengths, tokeniz
         "build": {
             k: v
             for k, v in asdict(cfg).items()
-            if k not in ("trajectories", "out", "command", "progress", "workers")
+            if k not in ("trajectories", "out", "command", "progress", "workers", "writer", "image_workers")
         },
     }
     if stage == "stage1":

@@ -43,6 +43,13 @@ class Trajectory:
     def __len__(self) -> int:
         return int(self.action.shape[0])
 
+    def tail(self, frames: int) -> Trajectory:
+        """The last ``frames`` frames (and their closing distance d_T), as a trajectory of its own."""
+        if not 1 <= frames <= len(self):
+            raise ValueError(f"tail of {frames} frames from a {len(self)}-frame trajectory")
+        cut = {k: getattr(self, k)[-frames:] for k in (*ARRAY_KEYS, *TEXT_KEYS) if k != "distance"}
+        return Trajectory(index=self.index, meta=self.meta, distance=self.distance[-(frames + 1) :], **cut)
+
     def validate(self, where: str = "") -> None:
         where = where or f"trajectory {self.index}"
         t = len(self)

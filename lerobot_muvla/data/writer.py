@@ -1,7 +1,11 @@
 """Write one LeRobotDataset v3.0 (images as images) from per-episode frame arrays, atomically.
 
 The dataset is written under a temporary sibling folder and renamed into place when complete, so a
-crash never leaves a half-written dataset under the final name. After LeRobot's finalize():
+crash never leaves a half-written dataset under the final name. Two writers produce the same
+dataset (tests/test_data_fast_writer.py): ``"fast"`` (default) writes LeRobot's files directly with
+pyarrow (data/v3_writer.py, ~7x faster, no LeRobot import), ``"lerobot"`` goes through
+``LeRobotDataset.create`` / ``add_frame`` / ``save_episode`` / ``finalize`` and is the reference.
+Then, for both:
 - per-episode metadata (source agent, success, SPL, house seed, goal, ...) is added as ``muvla/*``
   columns of LeRobot's own meta/episodes table (LeRobot's aggregation keeps extra columns);
 - the token-id features get no normalisation statistics: LeRobot's normaliser passes a key through
@@ -29,7 +33,9 @@ BUILD_INFO = "meta/muvla.json"
 
 @dataclass
 class EpisodeFrames:
-    """One dataset episode: per-feature arrays of equal length, the task, and its metadata row."""
+    """One dataset episode: per-feature arrays of equal length, the task, and its metadata row.
+    Consecutive episodes sharing one ``columns`` dict (stop-clip copies) are encoded once by the
+    fast writer."""
 
     columns: dict[str, np.ndarray | list]
     task: str
@@ -79,6 +85,9 @@ def _no_stats_for(keys: Iterable[str]):
         dataset_writer.compute_episode_stats = original
 
 
+WRITERS = ("fast", "lerobot")
+
+
 def write_dataset(
     root: str | os.PathLike,
     repo_id: str,
@@ -88,17 +97,75 @@ def write_dataset(
     overwrite: bool = False,
     progress: str | None = None,
     total: int | None = None,
+    writer: str = "fast",
+    image_workers: int = 0,
 ) -> Path:
-    """Create the dataset at root from the episodes; returns root."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    """Create the dataset at root from the episodes; returns root. ``image_workers`` processes
+    encode and measure the fast writer's images (0: this process)."""
     from tqdm import tqdm
 
+    if writer not in WRITERS:
+        raise ValueError(f"writer {writer!r}: expected one of {WRITERS}")
     root = Path(root)
     if root.exists() and not overwrite:
         raise FileExistsError(f"{root} exists; pass --overwrite to replace it")
     tmp = root.with_name(f".{root.name}.tmp-{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
     root.parent.mkdir(parents=True, exist_ok=True)
+    rows: list[dict] = []
+    try:
+        checked = tqdm(
+            _checked(episodes, features, repo_id, rows),
+            desc=progress,
+            total=total,
+            unit="ep",
+            disable=progress is None,
+        )
+        if writer == "lerobot":
+            _write_with_lerobot(tmp, repo_id, features, checked)
+        else:
+            _write_fast(tmp, features, checked, image_workers)
+        if not rows:
+            raise ValueError(f"no episodes to write for {repo_id}")
+        _postprocess(tmp, rows, build_info)
+        _replace_dir(tmp, root)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return root
+
+
+def _checked(episodes: Iterable[EpisodeFrames], features: dict, repo_id: str, rows: list[dict]):
+    """The episodes, each checked (every column a feature, all of one length); their metadata rows
+    are collected into ``rows`` as they pass."""
+    for ep in episodes:
+        n = len(ep)
+        for k, col in ep.columns.items():
+            if k not in features:
+                raise KeyError(f"episode {len(rows)}: column {k!r} is not a feature of {repo_id}")
+            if len(col) != n:
+                raise ValueError(f"episode {len(rows)}: column {k!r} has {len(col)} frames, expected {n}")
+        yield ep
+        rows.append(ep.meta)
+
+
+def _write_fast(tmp: Path, features: dict, episodes: Iterable[EpisodeFrames], image_workers: int) -> None:
+    from lerobot_muvla.data.v3_writer import V3Writer
+
+    out = V3Writer(tmp, features, FPS, no_stats=TEXT_ID_KEYS, image_workers=image_workers)
+    try:
+        for ep in episodes:
+            out.add_episode(ep.columns, ep.task)
+    except BaseException:
+        out.abort()
+        raise
+    out.finalize()
+
+
+def _write_with_lerobot(tmp: Path, repo_id: str, features: dict, episodes: Iterable[EpisodeFrames]) -> None:
+    """The reference: LeRobot's own recording API, frame by frame."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
     ds = LeRobotDataset.create(
         repo_id=repo_id,
         fps=FPS,
@@ -108,33 +175,14 @@ def write_dataset(
         image_writer_threads=2,
         video_backend="pyav",  # no videos here; naming it skips the torchcodec probe and its warning
     )
-    rows = []
-    try:
-        with _no_stats_for(TEXT_ID_KEYS):
-            for ep in tqdm(episodes, desc=progress, total=total, unit="ep", disable=progress is None):
-                n = len(ep)
-                for k, col in ep.columns.items():
-                    if k not in features:
-                        raise KeyError(f"episode {len(rows)}: column {k!r} is not a feature of {repo_id}")
-                    if len(col) != n:
-                        raise ValueError(
-                            f"episode {len(rows)}: column {k!r} has {len(col)} frames, expected {n}"
-                        )
-                for t in range(n):
-                    frame = {k: _frame_value(features[k], col[t]) for k, col in ep.columns.items()}
-                    frame["task"] = ep.task
-                    ds.add_frame(frame)
-                ds.save_episode()
-                rows.append(ep.meta)
-            ds.finalize()
-        if not rows:
-            raise ValueError(f"no episodes to write for {repo_id}")
-        _postprocess(tmp, rows, build_info)
-        _replace_dir(tmp, root)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return root
+    with _no_stats_for(TEXT_ID_KEYS):
+        for ep in episodes:
+            for t in range(len(ep)):
+                frame = {k: _frame_value(features[k], col[t]) for k, col in ep.columns.items()}
+                frame["task"] = ep.task
+                ds.add_frame(frame)
+            ds.save_episode()
+        ds.finalize()
 
 
 def _atomic_json(path: Path, obj) -> None:
