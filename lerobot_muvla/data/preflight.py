@@ -12,10 +12,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-REWARD = "next.reward"
-MAP = "observation.images.map"
-DESCRIPTION_IDS = "observation.text.description_ids"
-COT_IDS = "observation.text.cot_ids"
+from lerobot_muvla.data.features import COT_IDS, DESCRIPTION_IDS, MAP, REWARD
+
 BUILD = "dataset_scripts/build_stages.py"
 NOT_IN_PARQUET = ("video",)  # LeRobot stores videos as mp4 files beside the parquet files
 BOOKKEEPING = ("timestamp", "frame_index", "episode_index", "index", "task_index")  # every dataset's
