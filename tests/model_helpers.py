@@ -9,6 +9,18 @@ import torch
 from lerobot_muvla.model.network import MUVLANetwork, MUVLANetworkConfig
 from lerobot_muvla.model.tokenizer import load_tokenizer
 
+# lerobot-train flags of a small network at the datasets' image size (the shipped pretrained E_obs
+# as is): what the end-to-end tests train through LeRobot's CLIs.
+SMALL_TRAIN_FLAGS = [
+    "--policy.map_layers=1",
+    "--policy.qformer_layers=1",
+    "--policy.fusion_layers=1",
+    "--policy.llm_hidden_size=64",
+    "--policy.llm_layers=1",
+    "--policy.llm_heads=2",
+    "--policy.llm_intermediate_size=128",
+]
+
 # A few-hundred-thousand-parameter network on 64x64 images: fast enough to train in a test.
 # Shared by the network tests and the policy tests (MUVLAConfig takes the same field names).
 TINY_FIELDS = dict(

@@ -10,16 +10,9 @@ import pytest
 from lerobot_muvla.bench.cli import main as bench_main
 from lerobot_muvla.bench.train_bench import logged_means, run_train_benchmark
 from lerobot_muvla.data.fixture import build_fixture
+from tests.model_helpers import SMALL_TRAIN_FLAGS
 
-SMALL = [
-    "--policy.map_layers=1",
-    "--policy.qformer_layers=1",
-    "--policy.fusion_layers=1",
-    "--policy.llm_hidden_size=64",
-    "--policy.llm_layers=1",
-    "--policy.llm_heads=2",
-    "--policy.llm_intermediate_size=128",
-]
+SMALL = SMALL_TRAIN_FLAGS
 
 
 def test_refuses_runs_longer_than_the_first_epoch_and_bad_input(tmp_path):
@@ -56,6 +49,4 @@ def test_measures_the_real_lerobot_train_on_the_fixture(tmp_path, capsys):
     assert result["lerobot_train_samples_per_s"] == pytest.approx(rate, rel=0.02)
     assert result["model_only_samples_per_s"] > 0 and result["data_only_samples_per_s_one_core"] > 0
     assert result["data_only_window_reader_samples_per_s_one_core"] > 0 and result["reader"] == "window"
-    assert (tmp_path / "runs" / "steps_3").is_dir() and not (
-        tmp_path / "runs" / "steps_3" / "checkpoints"
-    ).exists()
+    assert not list((tmp_path / "runs").rglob("model.safetensors"))  # --save_checkpoint=false

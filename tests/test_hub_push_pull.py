@@ -27,20 +27,13 @@ import pytest
 
 from lerobot_muvla.data.fixture import build_fixture
 from tests.hub_server import LocalHub
+from tests.model_helpers import SMALL_TRAIN_FLAGS
 
 BIN = Path(sys.executable).parent
 REPO = Path(__file__).resolve().parents[1]
 PUSH = str(REPO / "dataset_scripts" / "push.py")
 DATASET, POLICY = "muvla-test/stage2", "muvla-test/policy"
-SMALL = [  # the network of tests/test_policy_train_eval.py
-    "--policy.map_layers=1",
-    "--policy.qformer_layers=1",
-    "--policy.fusion_layers=1",
-    "--policy.llm_hidden_size=64",
-    "--policy.llm_layers=1",
-    "--policy.llm_heads=2",
-    "--policy.llm_intermediate_size=128",
-]
+SMALL = SMALL_TRAIN_FLAGS
 LOAD = """
 import json, sys, torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset

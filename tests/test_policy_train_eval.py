@@ -15,19 +15,11 @@ from pathlib import Path
 import pytest
 
 from lerobot_muvla.data.fixture import build_fixture
+from tests.model_helpers import SMALL_TRAIN_FLAGS
 
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "OMP_WAIT_POLICY": "PASSIVE"}
-# A small network (the shipped pretrained E_obs is used as is).
-SMALL = [
-    "--policy.map_layers=1",
-    "--policy.qformer_layers=1",
-    "--policy.fusion_layers=1",
-    "--policy.llm_hidden_size=64",
-    "--policy.llm_layers=1",
-    "--policy.llm_heads=2",
-    "--policy.llm_intermediate_size=128",
-]
+SMALL = SMALL_TRAIN_FLAGS
 
 
 def _train_flags(stage2: Path, out: Path) -> list[str]:

@@ -17,20 +17,12 @@ import pytest
 
 import lerobot_muvla.lerobot_plugin  # noqa: F401  (registers muvla, as plugin discovery does)
 from lerobot_muvla.data.fixture import build_fixture
+from tests.model_helpers import SMALL_TRAIN_FLAGS
 
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "OMP_WAIT_POLICY": "PASSIVE"}
 STAGE_ERROR = "--policy.stage='bogus' is unknown: expected one of map_understanding, behavior_cloning, reward_amplification"
-# A small network (as tests/test_policy_train_eval.py trains).
-SMALL = [
-    "--policy.map_layers=1",
-    "--policy.qformer_layers=1",
-    "--policy.fusion_layers=1",
-    "--policy.llm_hidden_size=64",
-    "--policy.llm_layers=1",
-    "--policy.llm_heads=2",
-    "--policy.llm_intermediate_size=128",
-]
+SMALL = SMALL_TRAIN_FLAGS
 
 
 @pytest.fixture(scope="module")
