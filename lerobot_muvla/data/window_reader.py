@@ -3,10 +3,10 @@
 LeRobot 0.6.1's ``DatasetReader._query_hf_dataset`` reads the window's rows once per delta key
 (``hf_dataset[key][rows]``); with its custom formatting transform every such read decodes every
 column of those rows. A stage-2 sample has five keys with delta indices (RGB, map, state, D_t ids,
-action), so each of its PNG images is decoded up to 21 times, and a sample costs ~26 ms on one core,
-more than the model step (docs/policy.md, "Where the training time goes"). This reader makes one
-``hf_dataset[rows]`` call for the union of the window's rows and slices every key from it: the same
-tensors, about a fifth of the decoding.
+action), so it decodes 42 PNG images where its 7 rows hold 14, and a sample costs ~30 ms on one core,
+about as much CPU as the model step spends on it (docs/policy.md, "Where the training time goes"). This
+reader makes one ``hf_dataset[rows]`` call for the union of the window's rows and slices every key
+from it: the same tensors, 16 decodes instead of 42 and two formatting passes instead of six.
 
 It is put in place on each reader of a dataset built by lerobot_muvla (its ``meta/muvla.json``, no
 video keys) when the reader is made, as an attribute of that reader, so it travels with the dataset
