@@ -4,6 +4,7 @@ the recipes copy and timings."""
 
 from __future__ import annotations
 
+import io
 import json
 import sys
 from pathlib import Path
@@ -231,16 +232,8 @@ def test_subprocess_runner_logs_and_echoes(tmp_path):
 def test_subprocess_runner_echoes_first_line_on_a_fresh_boot(tmp_path):
     """The throttle must not read the monotonic clock's origin: on a machine up for seconds,
     time.monotonic() is far below every_s, and the first line must still show."""
-    lines = []
-
-    class Stream:
-        def write(self, text):
-            lines.append(text)
-
-        def flush(self):
-            pass
-
-    quiet = R.SubprocessRunner(every_s=3600, stream=Stream(), throttle_lines=True, clock=lambda: 5.0)
+    echoed = io.StringIO()
+    quiet = R.SubprocessRunner(every_s=3600, stream=echoed, throttle_lines=True, clock=lambda: 5.0)
     code = "print('first'); print('second')"
     assert quiet([sys.executable, "-c", code], log=tmp_path / "z.log", env={}, cwd=tmp_path) == 0
-    assert "".join(lines) == "    | first\n"
+    assert echoed.getvalue() == "    | first\n"
