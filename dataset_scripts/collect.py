@@ -45,6 +45,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--map-size", type=int, default=MapConfig.map_size, help="semantic map cells (5 cm)")
     p.add_argument("--image-size", type=int, default=128, help="RGB and map image size (default 128)")
     p.add_argument(
+        "--mark-goal",
+        action="store_true",
+        help="draw the episode's goal category in the map image's goal colour (MapConfig.mark_goal)",
+    )
+    p.add_argument(
         "--no-compress",
         action="store_true",
         help="store episode files uncompressed (~100 KB/frame, not ~4 KB)",
@@ -81,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
                 image_size=args.image_size,
                 sensor_width=args.image_size,
                 sensor_height=args.image_size,
+                mark_goal=args.mark_goal,
             ),
         )
         summary = collect(cfg)

@@ -145,6 +145,8 @@ class MUVLAConfig(PreTrainedConfig):
     use_description: bool = True
     use_cot: bool = True
     map_understanding_with_obs: bool = False  # stage 1 on fused map+observation tokens (trains G_H, F)
+    # E_map trains in stages 2-3 as well (the paper freezes it after stage 1; see docs/policy.md).
+    train_map_encoder: bool = False
 
     # ---- stage 3 (reward amplification): L = w(RTG_t) * L_BC + rtg_lambda * L_expectile(tau)
     use_reward_head: bool = True  # ablation "reward head off" (stage 3 then is plain BC)
@@ -173,6 +175,7 @@ class MUVLAConfig(PreTrainedConfig):
     map_camera_height: float = 0.88
     map_min_depth: float = 0.5
     map_max_depth: float = 5.0
+    map_mark_goal: bool = False
 
     # ---- normalisation: images IDENTITY (the network normalises inside), state only feeds the
     # mapper (raw pose needed; MEAN_STD allowed, the map step runs before the normaliser), ACTION
@@ -296,6 +299,7 @@ class MUVLAConfig(PreTrainedConfig):
             "camera_height": self.map_camera_height,
             "min_depth": self.map_min_depth,
             "max_depth": self.map_max_depth,
+            "mark_goal": self.map_mark_goal,
         }
 
     def set_map_settings(self, settings: dict) -> None:
@@ -310,6 +314,7 @@ class MUVLAConfig(PreTrainedConfig):
             "camera_height": "map_camera_height",
             "min_depth": "map_min_depth",
             "max_depth": "map_max_depth",
+            "mark_goal": "map_mark_goal",
         }
         unknown = set(settings) - set(names)
         if unknown:

@@ -59,3 +59,16 @@ def task_description(goal: str) -> str:
     if goal not in CATEGORY_INDEX:
         raise ValueError(f"unknown goal category {goal!r}; expected one of {GOAL_CATEGORIES}")
     return f"Find a {goal.replace('_', ' ')}."
+
+
+def goal_from_task(task: str) -> str:
+    """The goal category of an instruction written by task_description ("Find a chair." -> "chair")."""
+    text = task.strip()
+    if text.startswith("Find a ") and text.endswith("."):
+        goal = text[len("Find a ") : -1].replace(" ", "_")
+        if goal in CATEGORY_INDEX:
+            return goal
+    raise ValueError(
+        f"instruction {task!r} names no goal category: expected 'Find a <category>.' with one of "
+        f"{GOAL_CATEGORIES}"
+    )

@@ -44,6 +44,7 @@ from lerobot.processor.pipeline import EnvTransition, TransitionKey
 from lerobot.utils.constants import OBS_LANGUAGE_ATTENTION_MASK, OBS_LANGUAGE_TOKENS
 
 from lerobot_muvla.configuration_muvla import DEPTH_KEY, MAP_KEY, SEMANTIC_KEY, STATE_KEY, MUVLAConfig
+from lerobot_muvla.constants import goal_from_task
 
 # Bumped by MUVLAPolicy.reset() (lerobot-eval calls it at every rollout start): map steps compare it
 # with the value they saw last and empty their maps when it changed.
@@ -150,6 +151,9 @@ class MUVLAOnlineMapStep(ObservationProcessorStep):
         semantic = semantic.reshape(depth.shape)
         pose = _numpy(observation[STATE_KEY], np.float64).reshape(depth.shape[0], 3)
         stream = self._ensure_stream(depth.shape[0])
+        if stream.config.mark_goal:
+            for env_id, goal in enumerate(self._goals(depth.shape[0])):
+                stream.set_goal(env_id, goal)
         images = stream.update(depth, semantic, pose)  # (B, S, S, 3) uint8
         self.frames_since_reset = [n + 1 for n in self.frames_since_reset]
         ref = observation[DEPTH_KEY]
@@ -157,6 +161,20 @@ class MUVLAOnlineMapStep(ObservationProcessorStep):
         observation = dict(observation)
         observation[MAP_KEY] = torch.from_numpy(images).to(device).permute(0, 3, 1, 2).float() / 255.0
         return observation
+
+    def _goals(self, n_envs: int) -> list[str]:
+        """Each env's goal category, read from the transition's ``task`` ("Find a chair.")."""
+        comp = self.transition.get(TransitionKey.COMPLEMENTARY_DATA) or {}
+        task = comp.get("task")
+        if task is None:
+            raise KeyError(
+                "muvla/online_map: the map settings mark the goal (mark_goal) but the transition "
+                "carries no 'task' instruction to read it from"
+            )
+        tasks = [task] * n_envs if isinstance(task, str) else list(task)
+        if len(tasks) != n_envs:
+            raise ValueError(f"muvla/online_map: {len(tasks)} task strings for {n_envs} environments")
+        return [goal_from_task(t) for t in tasks]
 
     def get_config(self) -> dict[str, Any]:
         return {"map_settings": dict(self.map_settings)}

@@ -36,7 +36,35 @@ CONFIG_FILE = "collect.json"
 TRAJECTORY_VERSION = 2
 SUMMARY_FILE = "summary.json"
 # Fields that decide what episode an index is; they must match on resume.
-IDENTITY_FIELDS = ("seed", "mix", "episodes_per_house", "first_house", "max_steps", "map")
+IDENTITY_FIELDS = ("seed", "mix", "episodes_per_house", "first_house", "max_steps", "map", "driver")
+DEFAULT_DRIVER_FACTORY = "lerobot_muvla.eval.policy_agent:PolicyAgent"
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    """On-policy collection (DAgger): an agent built in each worker by ``factory`` ("module:callable",
+    called with the checkpoint, ``overrides`` and the seed) drives; the mix's demonstrators only
+    label. ``beta``: the probability that a step executes the demonstrator's action instead.
+    ``weights_sha256`` pins the checkpoint's weights in collect.json."""
+
+    checkpoint: str
+    beta: float = 0.0
+    weights_sha256: str = ""
+    overrides: tuple[tuple[str, str], ...] = ()
+    factory: str = DEFAULT_DRIVER_FACTORY
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.beta <= 1.0:
+            raise ValueError(f"driver beta must lie in [0, 1], got {self.beta}")
+        if ":" not in self.factory:
+            raise ValueError(f"driver factory {self.factory!r} is not 'module:callable'")
+
+    def build(self, seed: int):
+        import importlib
+
+        module, _, name = self.factory.partition(":")
+        make = getattr(importlib.import_module(module), name)
+        return make(self.checkpoint, overrides=dict(self.overrides), seed=seed)
 
 
 @dataclass
@@ -54,6 +82,7 @@ class CollectConfig:
     compress_level: int = DEFAULT_LEVEL  # zlib level 1..9 (6: ~1.5x smaller files, ~2x slower)
     progress: bool = True
     map: MapConfig = field(default_factory=MapConfig)
+    driver: DriverConfig | None = None  # None: the demonstrators drive (plain demonstrations)
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -79,6 +108,8 @@ def check_or_write_config(cfg: CollectConfig) -> None:
     ident = {"version": TRAJECTORY_VERSION, "split": SPLIT, **cfg.identity()}
     if path.is_file():
         old = json.loads(path.read_text())
+        if isinstance(old.get("map"), dict):  # a folder from before a MapConfig field existed has its default
+            old["map"] = MapConfig.from_dict(old["map"]).to_dict()
         for k, v in ident.items():
             if json.dumps(old.get(k), sort_keys=True) != json.dumps(v, sort_keys=True):
                 raise ValueError(
@@ -146,8 +177,15 @@ def collect_house(
         if agent_key not in _WORKER_STATE:
             _WORKER_STATE[agent_key] = make_agent(source.agent, seed=cfg.seed)
         agent = NoisyAgent(_WORKER_STATE[agent_key], source.noises)
+        driver = None
+        if cfg.driver is not None:
+            driver_key = ("driver", cfg.driver)
+            if driver_key not in _WORKER_STATE:
+                _WORKER_STATE[driver_key] = cfg.driver.build(cfg.seed)
+            driver = _WORKER_STATE[driver_key]
         slot = index % cfg.episodes_per_house
-        traj = run_episode(env, slot, agent, stream, index, source, cfg.seed, timings)
+        beta = cfg.driver.beta if cfg.driver is not None else 0.0
+        traj = run_episode(env, slot, agent, stream, index, source, cfg.seed, timings, driver, beta)
         t1 = time.perf_counter()
         save_trajectory(cfg.out, traj, compress=cfg.compress, level=cfg.compress_level)
         if timings is not None:

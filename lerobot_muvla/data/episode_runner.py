@@ -19,6 +19,7 @@ from dataclasses import asdict
 import numpy as np
 
 from lerobot_muvla.agents.explorer import ExplorerAgent
+from lerobot_muvla.constants import ACTION_STOP
 from lerobot_muvla.data.mapstream import MapStream
 from lerobot_muvla.data.sources import NoisyAgent, Source
 from lerobot_muvla.data.trajectory import Trajectory
@@ -30,6 +31,11 @@ def episode_rng(seed: int, index: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(index), zlib.crc32(b"muvla-noise")])
 
 
+def driver_rng(seed: int, index: int) -> np.random.Generator:
+    """The stream deciding, step by step, whether a driven episode executes the demonstrator's action."""
+    return np.random.default_rng([int(seed), int(index), zlib.crc32(b"muvla-driver")])
+
+
 def run_episode(
     env: ObjectNavEnv,
     env_index: int,
@@ -39,16 +45,31 @@ def run_episode(
     source: Source,
     seed: int,
     timings: dict[str, float] | None = None,
+    driver=None,
+    beta: float = 0.0,
 ) -> Trajectory:
-    """Play episode ``env_index`` of ``env``; ``timings`` (optional) accumulates seconds per part."""
+    """Play episode ``env_index`` of ``env``; ``timings`` (optional) accumulates seconds per part.
+
+    With a ``driver`` (an agent, e.g. a policy) the episode is on-policy data for DAgger: the driver
+    acts, except that with probability ``beta`` a step executes the demonstrator's action, and every
+    frame is labelled with the demonstrator's action for the state the driver reached. A driver's
+    STOP where the demonstrator would not stop is labelled and not executed (the demonstrator's
+    action is), so one wrong STOP does not end the episode's labelled states. The demonstrator sees
+    every observation and is told the executed action (its map stays current, and its collision
+    check reads the right move)."""
     clock = _Clock(timings)
     obs, _ = env.reset(options={"episode_index": env_index})
     clock.lap("env")
     sim = env.sim
     agent.reset(sim, episode_rng(seed, index))
+    if driver is not None:
+        driver.reset(sim)
+        mixing = driver_rng(seed, index)
+    executed: list[int] = []
     stream.reset()
     shared = shared_mapper(agent, stream)
     goal = sim.episode.goal
+    stream.set_goal(0, goal)
     rgb, maps, states, actions, dist, collided = [], [], [], [], [], []
     descriptions, cots, facts_json = [], [], []
     truncated = False
@@ -66,7 +87,15 @@ def run_episode(
         facts = stream.facts(0, goal)
         clock.lap("facts")
         actions.append(action)
-        description, cot = stream.texts(facts, actions)
+        if driver is not None:
+            driven = int(driver.act(obs))
+            clock.lap("driver")
+            if mixing.random() >= beta and not (driven == ACTION_STOP and action != ACTION_STOP):
+                action = driven
+            if hasattr(agent.base, "last_action"):
+                agent.base.last_action = action
+        executed.append(action)
+        description, cot = stream.texts(facts, executed)
         rgb.append(obs["pixels"]["rgb"])
         maps.append(map_image)
         states.append(np.asarray(obs["agent_pos"], np.float32))
@@ -108,6 +137,9 @@ def run_episode(
         "truncated": truncated,
         "noise_events": dict(agent.events),
     }
+    if driver is not None:
+        meta["driver"] = {"name": getattr(driver, "name", type(driver).__name__), "beta": float(beta)}
+        meta["executed_actions"] = executed
     return Trajectory(
         index=int(index),
         meta=meta,

@@ -38,7 +38,9 @@ def mapper_settings(mapper: SemanticMapper) -> tuple | None:
 @dataclass(frozen=True)
 class MapConfig:
     """Settings of the map pipeline. map_size 960 cells (48 m): a start may lie ~24 m from the far
-    end of a house, and a 480 map (24 m) would stop mapping half-way (the explorers use 960 too)."""
+    end of a house, and a 480 map (24 m) would stop mapping half-way (the explorers use 960 too).
+    mark_goal: the episode's goal category is drawn in GOAL_COLOR (mapping/palette.py), so the map
+    image itself says which mapped object is the one searched for."""
 
     map_size: int = 960
     image_size: int = 128
@@ -49,6 +51,7 @@ class MapConfig:
     camera_height: float = CAMERA_HEIGHT
     min_depth: float = MIN_DEPTH
     max_depth: float = MAX_DEPTH
+    mark_goal: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -80,6 +83,7 @@ class MapStream:
         self.renderer = EgoMapRenderer(crop_m=c.crop_m, size=c.image_size)
         self.summaries = [TrajectorySummary() for _ in range(num_envs)]
         self._caches: list[dict] = [{} for _ in range(num_envs)]  # fastfacts' per-map component cache
+        self.goals: list[str | None] = [None] * num_envs  # drawn only with config.mark_goal
         self._source: SemanticMapper | None = None  # a followed mapper (update_from), until reset
         self._settings = mapper_settings(self.mapper)
 
@@ -89,7 +93,24 @@ class MapStream:
         for b in ids:
             self.summaries[b].reset()
             self._caches[b].clear()
+            self.goals[b] = None
         self._source = None
+
+    def set_goal(self, env_id: int, goal: str) -> None:
+        """The goal category of env ``env_id``'s episode (marked in its images with mark_goal)."""
+        self.renderer.palette_for(goal)  # checks the name
+        self.goals[env_id] = goal
+
+    def _goals(self, ids) -> list[str | None] | None:
+        if not self.config.mark_goal:
+            return None
+        missing = [b for b in ids if self.goals[b] is None]
+        if missing:
+            raise RuntimeError(
+                f"MapStream: mark_goal is set but env(s) {missing} have no goal: call set_goal(env_id, category) "
+                "after reset()"
+            )
+        return [self.goals[b] for b in ids]
 
     def update(self, depth, semantic, pose, env_ids=None) -> np.ndarray:
         """Fuse one frame per env; returns their (B, S, S, 3) uint8 egocentric map images."""
@@ -100,7 +121,7 @@ class MapStream:
         self.mapper.update(depth, semantic, pose, ids)
         for i, b in enumerate(ids):
             self.summaries[b].add(pose[i])
-        return self.renderer(self.mapper, ids)
+        return self.renderer(self.mapper, ids, self._goals(ids))
 
     def can_follow(self, mapper) -> bool:
         """Whether ``mapper`` builds exactly the map this one-env stream would build itself."""
@@ -131,7 +152,7 @@ class MapStream:
             )
         self._source = mapper
         summary.add(pose)
-        return self.renderer(mapper, [0])
+        return self.renderer(mapper, [0], self._goals([0]))
 
     @property
     def view_radius(self) -> float:

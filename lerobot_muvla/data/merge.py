@@ -17,6 +17,20 @@ from lerobot_muvla.data.writer import BUILD_INFO, _atomic_json, _replace_dir, re
 
 # Build settings that may differ between shards (everything else must match).
 PER_SHARD_KEYS = ("command", "trajectories", "stop_augmentation", "truncated_texts", "collect")
+# build_stages.py options that may differ too: how many STOP copies a shard adds (on-policy DAgger
+# shards add none), which other stages the same call built, where it was written, and how the text
+# id lengths were asked for (the lengths themselves are compared: text_lengths and the features).
+PER_SHARD_BUILD_OPTIONS = (
+    "stop_share", "max_stop_copies", "stages", "repo_prefix", "overwrite", "description_tokens", "cot_tokens",
+)  # fmt: skip
+
+
+def _shared(build: dict, key: str):
+    """A build setting without its per-shard options."""
+    value = build.get(key)
+    if key == "build" and isinstance(value, dict):
+        return {k: v for k, v in value.items() if k not in PER_SHARD_BUILD_OPTIONS}
+    return value
 
 
 def _check_compatible(roots: list[Path]) -> tuple[list[dict], list[dict]]:
@@ -34,7 +48,7 @@ def _check_compatible(roots: list[Path]) -> tuple[list[dict], list[dict]]:
                 "--description-tokens / --cot-tokens)"
             )
         for k in set(build) | set(builds[0]):
-            if k not in PER_SHARD_KEYS and build.get(k) != builds[0].get(k):
+            if k not in PER_SHARD_KEYS and _shared(build, k) != _shared(builds[0], k):
                 raise ValueError(f"{r}: build setting {k!r} differs from {roots[0]}")
     return infos, builds
 

@@ -16,9 +16,9 @@ import math
 import numpy as np
 from numba import njit
 
-from lerobot_muvla.constants import CELL_SIZE
-from lerobot_muvla.mapping.palette import AGENT_COLOR, PALETTE
-from lerobot_muvla.mapping.projection import label_layer
+from lerobot_muvla.constants import CATEGORY_INDEX, CELL_SIZE
+from lerobot_muvla.mapping.palette import AGENT_COLOR, GOAL_COLOR, PALETTE
+from lerobot_muvla.mapping.projection import LABEL_CATEGORY0, label_layer
 
 DEFAULT_CROP_M = 8.0
 DEFAULT_IMAGE_SIZE = 128
@@ -117,10 +117,21 @@ class EgoMapRenderer:
     def metres_per_pixel(self) -> float:
         return self.crop_m / self.size
 
+    def palette_for(self, goal: str | None) -> np.ndarray:
+        """The palette with ``goal``'s category drawn in GOAL_COLOR (the palette itself for None)."""
+        if goal is None:
+            return self.palette
+        if goal not in CATEGORY_INDEX:
+            raise ValueError(f"unknown goal category {goal!r}; expected one of {sorted(CATEGORY_INDEX)}")
+        palette = self.palette.copy()
+        palette[LABEL_CATEGORY0 + CATEGORY_INDEX[goal]] = GOAL_COLOR
+        return palette
+
     def render_labels(
-        self, labels: np.ndarray, pose: np.ndarray, out: np.ndarray | None = None
+        self, labels: np.ndarray, pose: np.ndarray, out: np.ndarray | None = None, goal: str | None = None
     ) -> np.ndarray:
-        """labels (M, M) uint8 drawing labels, pose (3,) episode frame -> (size, size, 3) uint8."""
+        """labels (M, M) uint8 drawing labels, pose (3,) episode frame -> (size, size, 3) uint8;
+        with ``goal`` (a category name) that category's cells are drawn in GOAL_COLOR."""
         labels = np.asarray(labels)
         if labels.ndim != 2 or labels.shape[0] != labels.shape[1]:
             raise ValueError(f"labels must be a square (M, M) array, got shape {labels.shape}")
@@ -137,7 +148,7 @@ class EgoMapRenderer:
             self.crop_m,
             self.cell_size,
             self.supersample,
-            self.palette,
+            self.palette_for(goal),
             self.arrow,
             self.arrow_color,
             out,
@@ -153,12 +164,16 @@ class EgoMapRenderer:
             visited = np.zeros(semantic_map.shape[1:], np.uint8)
         return self.render_labels(label_layer(semantic_map, np.asarray(visited)), pose)
 
-    def __call__(self, mapper, env_ids=None) -> np.ndarray:
-        """(B, size, size, 3) images of a SemanticMapper's environments at their latest poses."""
+    def __call__(self, mapper, env_ids=None, goals=None) -> np.ndarray:
+        """(B, size, size, 3) images of a SemanticMapper's environments at their latest poses;
+        ``goals`` (one category name or None per env of ``env_ids``) marks each env's goal."""
         envs = mapper._env_list(env_ids)
+        goals = [None] * len(envs) if goals is None else list(goals)
+        if len(goals) != len(envs):
+            raise ValueError(f"{len(goals)} goals for {len(envs)} environments")
         out = np.empty((len(envs), self.size, self.size, 3), np.uint8)
         for i, b in enumerate(envs):
             traj = mapper._poses[b]
             pose = traj[-1] if traj else (0.0, 0.0, 0.0)
-            self.render_labels(mapper.labels[b], np.asarray(pose), out[i])
+            self.render_labels(mapper.labels[b], np.asarray(pose), out[i], goals[i])
         return out

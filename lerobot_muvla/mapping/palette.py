@@ -36,6 +36,9 @@ CATEGORY_COLORS: dict[str, tuple[int, int, int]] = {
     "stairs": (20, 20, 20),
 }
 AGENT_COLOR: tuple[int, int, int] = (230, 0, 0)
+# The goal category's colour in map images rendered with the goal marked (MapConfig.mark_goal): one
+# colour for every goal, so that "what I am looking for" looks the same in every episode.
+GOAL_COLOR: tuple[int, int, int] = (255, 0, 255)
 
 PALETTE_NAMES: tuple[str, ...] = tuple(n for n, _ in STRUCTURE_COLORS) + CATEGORIES
 # (4 + C, 3) uint8, indexed by drawing label.

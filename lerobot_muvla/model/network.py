@@ -99,6 +99,9 @@ class MUVLANetworkConfig:
     reward_head_hidden: int = 128
     # Stage 1 on fused map+observation tokens (trains G_H and F too) instead of map tokens alone.
     map_understanding_with_obs: bool = False
+    # E_map trains in stages 2 and 3 too. The paper freezes it after stage 1; at a small stage 1 (or
+    # none) a frozen E_map is a fixed random projection of the map, and the action loss cannot shape it.
+    train_map_encoder: bool = False
 
     def validate(self) -> None:
         for name in (
@@ -189,7 +192,9 @@ def _accepted_steps(predicted: torch.Tensor, guessed_inputs: torch.Tensor | None
     guessed input (B, n - 1) it was read after equals the action chosen before it, in every sample."""
     accepted = 1
     n_guessed = 0 if guessed_inputs is None else guessed_inputs.shape[1]
-    while accepted <= n_guessed and bool((predicted[:, accepted - 1] == guessed_inputs[:, accepted - 1]).all()):
+    while accepted <= n_guessed and bool(
+        (predicted[:, accepted - 1] == guessed_inputs[:, accepted - 1]).all()
+    ):
         accepted += 1
     return accepted
 
@@ -299,6 +304,8 @@ class MUVLANetwork(nn.Module):
         parts = TRAINABLE_PARTS[stage]
         if stage == "map_understanding" and self.cfg.map_understanding_with_obs:
             parts = (*parts, "qformer", "fusion")
+        if stage != "map_understanding" and self.cfg.train_map_encoder and self.cfg.use_map:
+            parts = ("map_encoder", *parts)
         return parts
 
     def set_stage(self, stage: str) -> None:

@@ -1,0 +1,93 @@
+"""muvla-dagger end to end on the fixture: a behaviour-cloning checkpoint drives, FBE labels, the new
+episodes are built, merged with the demonstrations and trained on; a rerun skips every finished part."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from lerobot_muvla.dagger import check_labellers
+from lerobot_muvla.data.fixture import build_fixture
+from lerobot_muvla.data.trajectory import list_trajectories, load_trajectory
+from tests.test_policy_train_eval import SMALL
+
+BIN = Path(sys.executable).parent
+ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "OMP_WAIT_POLICY": "PASSIVE"}
+TRAIN = ["--steps=2", "--save_freq=2", "--log_freq=1", "--batch_size=4", "--num_workers=0", *SMALL]
+
+
+def _run(cmd: list[str]) -> subprocess.CompletedProcess:
+    res = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=500, check=False)
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+    return res
+
+
+def test_the_oracle_cannot_label():
+    with pytest.raises(ValueError, match="reads the house"):
+        check_labellers("fbe=0.5,oracle+eps:0.2=0.5")
+    check_labellers("fbe=0.5,l3mvn=0.5")
+
+
+@pytest.mark.slow  # two lerobot-train runs and a driven collection (~60 s)
+def test_dagger_round_drives_labels_merges_and_resumes(tmp_path):
+    stages = build_fixture(tmp_path / "data", stages=("stage2",))
+    data, trajectories = stages["stage2"].parent, stages["trajectories"]
+    bc = tmp_path / "bc"
+    _run(
+        [
+            str(BIN / "lerobot-train"),
+            "--policy.type=muvla",
+            "--policy.stage=behavior_cloning",
+            "--policy.train_map_encoder=true",
+            "--policy.push_to_hub=false",
+            "--policy.device=cpu",
+            f"--dataset.root={data / 'stage2'}",
+            "--dataset.repo_id=local/stage2",
+            f"--output_dir={bc}",
+            *TRAIN,
+        ]
+    )
+    ckpt = bc / "checkpoints" / "last" / "pretrained_model"
+    cmd = [
+        str(BIN / "muvla-dagger"),
+        f"--data={data}",
+        f"--trajectories={trajectories}",
+        f"--checkpoint={ckpt}",
+        f"--output-root={tmp_path / 'dagger'}",
+        "--episodes=2",
+        "--first-house=5",
+        "--mix=fbe=1",
+        "--max-steps=20",
+        "--workers=1",
+        "--policy.action_temperature=1.0",
+        "--",
+        *TRAIN,
+    ]
+    _run(cmd)
+    round1 = tmp_path / "dagger" / "round1"
+    collect_json = json.loads((round1 / "trajectories" / "collect.json").read_text())
+    assert collect_json["driver"]["checkpoint"] == str(ckpt.resolve())
+    assert collect_json["driver"]["overrides"] == [["action_temperature", "1.0"]]
+    assert collect_json["first_house"] == 5 and collect_json["mix"] == "fbe=1"
+    for path in list_trajectories(round1 / "trajectories").values():
+        traj = load_trajectory(path)
+        assert traj.meta["driver"]["beta"] == 0.0 and traj.meta["agent"] == "fbe"
+        assert len(traj.meta["executed_actions"]) == len(traj)
+    infos = [
+        json.loads((d / "meta" / "info.json").read_text())
+        for d in (data / "stage2", round1 / "stages" / "stage2", round1 / "data" / "stage2")
+    ]
+    assert infos[2]["total_episodes"] == infos[0]["total_episodes"] + infos[1]["total_episodes"]
+    assert infos[2]["total_frames"] == infos[0]["total_frames"] + infos[1]["total_frames"]
+    out = round1 / "train" / "checkpoints" / "last" / "pretrained_model"
+    config = json.loads((out / "config.json").read_text())
+    assert config["train_map_encoder"] is True and config["map_mark_goal"] is False
+    again = _run(cmd)
+    assert "training done before, skipping" in again.stdout
+    assert "collecting" in again.stdout and "0 collected now" not in again.stderr  # nothing re-played
+    assert len(list_trajectories(round1 / "trajectories")) == 2
