@@ -52,8 +52,7 @@ def weights_sha256(checkpoint: Path) -> str:
 
 @dataclass
 class DaggerArgs:
-    data: Path  # folder with the demonstrations' stage2/
-    trajectories: Path  # the demonstrations' collect.py folder: mix, seed and map settings
+    data: Path  # folder with the demonstrations' stage2/ (its meta/muvla.json: their mix, seed, map)
     checkpoint: Path  # the behaviour-cloning checkpoint round 1 continues (and, by default, drives)
     output_root: Path
     driver: Path | None = None  # another checkpoint to drive round 1 (e.g. an earlier one of the same run)
@@ -67,23 +66,60 @@ class DaggerArgs:
     recipe: Path = DEFAULT_RECIPES / DEFAULT_RECIPE
     driver_overrides: dict[str, str] = field(default_factory=dict)
     extra: list[str] = field(default_factory=list)  # flags for every lerobot-train run
+    check: bool = True  # False: a dry run (muvla-train --dry-run), the inputs need not exist yet
 
     def __post_init__(self) -> None:
         if self.rounds < 1 or self.episodes < 1:
             raise ValueError(f"--rounds and --episodes must be >= 1, got {self.rounds} and {self.episodes}")
+        if self.mix is not None:
+            check_labellers(self.mix)
+        if not self.check:
+            return
         if not (self.data / "stage2" / "meta" / "info.json").is_file():
             raise FileNotFoundError(
                 f"{self.data}/stage2/meta/info.json not found: build it with build_stages.py"
             )
-        if not (self.trajectories / "collect.json").is_file():
-            raise FileNotFoundError(f"{self.trajectories}/collect.json not found: not a collect.py folder")
         # --checkpoint is needed first by round 1's training (checked there), so collection with
         # another --driver may start while the checkpoint's own run is still training.
         check_pretrained(self.driver or self.checkpoint)
         if not self.recipe.is_file():
             raise FileNotFoundError(f"recipe {self.recipe} not found")
-        if self.mix is not None:
-            check_labellers(self.mix)
+
+
+def dagger_command(a: DaggerArgs) -> list[str]:
+    """The muvla-dagger command line that runs ``a``."""
+    cmd = [
+        "muvla-dagger",
+        f"--data={a.data}",
+        f"--checkpoint={a.checkpoint}",
+        f"--output-root={a.output_root}",
+        f"--rounds={a.rounds}",
+        f"--episodes={a.episodes}",
+        f"--first-house={a.first_house}",
+        f"--beta={a.beta}",
+        f"--recipe={a.recipe}",
+    ]
+    cmd += [f"--driver={a.driver}"] if a.driver is not None else []
+    cmd += [f"--mix={a.mix}"] if a.mix is not None else []
+    cmd += [f"--max-steps={a.max_steps}"] if a.max_steps is not None else []
+    cmd += [f"--workers={a.workers}"] if a.workers is not None else []
+    cmd += [f"--policy.{k}={v}" for k, v in sorted(a.driver_overrides.items())]
+    return cmd + (["--", *a.extra] if a.extra else [])
+
+
+def dagger_final(a: DaggerArgs) -> Path:
+    """The checkpoint the last round writes."""
+    return checkpoint_of(a.output_root / f"round{a.rounds}" / "train")
+
+
+def demonstrations_identity(stage2: Path) -> dict:
+    """The collection settings (collect.json) behind a stage-2 dataset: mix, seed, houses, map."""
+    from lerobot_muvla.data.writer import read_build_info
+
+    collect = read_build_info(stage2)["collect"]
+    if isinstance(collect, list):  # a merge: its first part's settings (a merge checks the map agrees)
+        collect = collect[0][0] if isinstance(collect[0], list) else collect[0]
+    return collect
 
 
 def check_pretrained(path: Path) -> None:
@@ -106,7 +142,7 @@ def check_labellers(mix: str) -> None:
 class Dagger:
     def __init__(self, args: DaggerArgs):
         self.args = args
-        self.base = json.loads((args.trajectories / "collect.json").read_text())
+        self.base = demonstrations_identity(args.data / "stage2")
         self.mix = args.mix or self.base["mix"]
         check_labellers(self.mix)
 
@@ -234,7 +270,6 @@ def build_parser() -> argparse.ArgumentParser:
         "flags after `--` go to every lerobot-train run",
     )
     p.add_argument("--data", required=True, type=Path, help="folder with the demonstrations' stage2/")
-    p.add_argument("--trajectories", required=True, type=Path, help="the demonstrations' collect.py folder")
     p.add_argument("--checkpoint", required=True, type=Path, help="pretrained_model folder round 1 continues")
     p.add_argument(
         "--driver",
@@ -277,7 +312,6 @@ def main(argv: list[str] | None = None) -> int:
         dagger = Dagger(
             DaggerArgs(
                 data=args.data,
-                trajectories=args.trajectories,
                 checkpoint=args.checkpoint,
                 driver=args.driver,
                 output_root=args.output_root,

@@ -13,9 +13,12 @@ themselves, so their steps are simply run again). Wall time per step goes to OUT
 Output tree (the report reads it)::
 
     OUT/traj, OUT/traj_heldout                       collect.py
+    OUT/traj_navigator                               collect.py --mark-goal (the navigator's explorers)
     OUT/stages/{stage1,stage2,stage3}                build_stages.py (+ OUT/stages/reward_<r>/stage3)
+    OUT/stages/navigator/stage2                      build_stages.py on OUT/traj_navigator
     OUT/stages_heldout/stage1                        build_stages.py on the held-out houses
     OUT/runs/<ablation>/stage<N>_<name>/             muvla-train (command.txt in OUT/runs/<ablation>/)
+    OUT/runs/navigator/dagger/round<r>/              muvla-train's DAgger rounds of the navigator
     OUT/eval/<split>/<agent | muvla_<ablation>>/     muvla-eval: summary.json, episodes.jsonl, command.txt
     OUT/map_understanding/<ablation>.json            the stage-1 map check
     OUT/recipes/                                     recipe copies when the profile changes stage steps
@@ -55,7 +58,7 @@ from lerobot_muvla.train_pipeline import (
 REPO = Path(__file__).resolve().parent.parent
 PHASES = ("collect", "build", "train", "eval", "report")
 AGENTS = ("random", "fbe", "l3mvn", "l3mvn_zs", "oracle")
-SPLITS = ("val", "val_open_plan")
+SPLITS = ("val", "val_open_plan", "val_large")
 REWARD_VARIANTS = ("instant", "turning")
 COMMAND_FILE = "command.txt"
 # Train houses of an index range are first_house + i // E and, as a fallback, FALLBACK + that.
@@ -75,6 +78,7 @@ class CollectSpec:
     first_house: int
     mix: str | None = None
     workers: int | None = None
+    mark_goal: bool = False  # collect.py --mark-goal (the navigator's demonstrations)
 
     def houses(self) -> range:
         return range(self.first_house, self.first_house + -(-self.episodes // self.episodes_per_house))
@@ -111,10 +115,12 @@ class Profile:
     env: dict[str, str]
     results: str
     images: str
+    navigator: CollectSpec | None = None  # the navigator's demonstrations (ablation "navigator")
+    navigator_splits: list[str] = field(default_factory=list)
 
     def bound(self) -> dict:
         """The sections that define data and checkpoints: an OUT folder keeps them for good."""
-        clean = {k: _strip_comments(self.raw.get(k)) for k in ("collect", "heldout", "build")}
+        clean = {k: _strip_comments(self.raw.get(k)) for k in ("collect", "heldout", "build", "navigator")}
         train = _strip_comments(self.raw.get("train", {}))
         clean["train"] = {k: train.get(k) for k in ("recipes", "stage_steps")}
         return clean
@@ -173,6 +179,7 @@ def _collect_spec(path: Path, section: str, data, mix_default: str | None = None
         first_house=r.get("first_house", int, 0, minimum=0),
         mix=r.get("mix", str, mix_default),
         workers=r.get("workers", int, None, minimum=1),
+        mark_goal=r.get("mark_goal", bool, False),
     )
 
 
@@ -218,6 +225,8 @@ def load_profile(path: str | os.PathLike) -> Profile:
     if any(not isinstance(v, str) for v in env.values()):
         raise ProfileError(f"{path}: env = {env!r}: values must be strings")
     report = _Reader(path, "report", top.get("report", dict, {}))
+    nav_raw = top.get("navigator", dict, None)
+    nav = _Reader(path, "navigator", nav_raw) if nav_raw is not None else None
     profile = Profile(
         path=path,
         raw=raw,
@@ -236,6 +245,8 @@ def load_profile(path: str | os.PathLike) -> Profile:
         env=dict(env),
         results=report.get("results", str, "{out}/RESULTS.md"),
         images=report.get("images", str, "{out}/images"),
+        navigator=_collect_spec(path, "navigator.collect", nav.get("collect", dict)) if nav else None,
+        navigator_splits=nav.names("splits", SPLITS, ["val"]) if nav else [],
     )
     _check_profile(profile)
     return profile
@@ -475,6 +486,8 @@ class Plan:
         ab = self.ablations[name]
         if ab.alias_of is not None:
             return stage_dir(self.out / "runs", ab.alias_of, ab.upto)
+        if ab.dagger is not None and ab.dagger.get("rounds", 1) > 0:  # muvla-train's rounds after the stages
+            return self.out / "runs" / name / "dagger" / f"round{ab.dagger.get('rounds', 1)}" / "train"
         return stage_dir(self.out / "runs", name, ab.stages[-1])
 
     def step(self, step_id: str) -> Step:
@@ -496,6 +509,8 @@ class Plan:
         cmd += ["--episodes-per-house", spec.episodes_per_house, "--first-house", spec.first_house]
         if spec.workers is not None:
             cmd += ["--workers", spec.workers]
+        if spec.mark_goal:
+            cmd += ["--mark-goal"]
         return cmd
 
     def _build_cmd(self, traj: Path, out: Path, *extra) -> list:
@@ -525,6 +540,14 @@ class Plan:
             cmd = self._build_cmd(out / "traj_heldout", out / "stages_heldout", "--stages", "stage1")
             self._add(BuildStep, "build_heldout", "build", cmd, out / "stages_heldout", ["collect_heldout"],
                       stages=("stage1",))  # fmt: skip
+        if p.navigator is not None:
+            traj = out / "traj_navigator"
+            self._add(CollectStep, "collect_navigator", "collect", self._collect_cmd(p.navigator, traj), traj,
+                      episodes=p.navigator.episodes)  # fmt: skip
+            cmd = self._build_cmd(traj, stages / "navigator", "--stages", "stage2")
+            self._add(BuildStep, "build_navigator", "build", cmd, stages / "navigator", ["collect_navigator"],
+                      stages=("stage2",))  # fmt: skip
+            produced["navigator/stage2"] = "build_navigator"
         for reward in p.reward_variants:
             folder = stages / f"reward_{reward}"
             cmd = self._build_cmd(out / "traj", folder, "--stages", "stage3", "--reward", reward)
@@ -543,6 +566,8 @@ class Plan:
                 self._add(EvalStep, f"eval/{split}/{agent}", "eval", cmd, folder, episodes=ev.episodes)
         for name in p.ablations:
             splits = ev.main_splits if name == ev.main_ablation else ev.ablation_splits
+            if name == "navigator" and p.navigator_splits:
+                splits = p.navigator_splits
             for split in splits:
                 folder = out / "eval" / split / f"muvla_{name}"
                 cmd = [self.exe(_bin("muvla-eval")), "--checkpoint", self.arg(self.final_run(name))]

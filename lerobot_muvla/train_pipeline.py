@@ -46,6 +46,10 @@ class Ablation:
     description: str = ""
     alias_of: str | None = None  # nothing to train: this is another ablation's checkpoint of stage `upto`
     upto: int | None = None
+    # On-policy rounds after the last stage (lerobot_muvla/dagger.py): rounds, episodes, first_house,
+    # max_steps, beta, mix, driver_step (the stage checkpoint that drives round 1), driver_overrides,
+    # recipe (a file of the recipes folder).
+    dagger: dict | None = None
 
 
 def recipe_path(recipes: Path, stage: int) -> Path:
@@ -101,6 +105,7 @@ def load_ablations(recipes: Path) -> dict[str, Ablation]:
             overrides={int(k): flatten(v) for k, v in spec.get("overrides", {}).items()},
             data={int(k): v for k, v in spec.get("data", {}).items()},
             description=spec.get("description", ""),
+            dagger=spec.get("dagger"),
         )
     for ab in out.values():
         for ref in (ab.base, ab.alias_of):
@@ -129,6 +134,7 @@ class PipelineArgs:
     ablation: str = "full"
     extra: list[str] = field(default_factory=list)  # flags passed to every lerobot-train run
     dry_run: bool = False
+    dagger_rounds: int | None = None  # None: the ablation's own "dagger" rounds (0: none)
 
 
 class Pipeline:
@@ -160,7 +166,38 @@ class Pipeline:
                 break
             ckpt = self._stage(ab, stage, previous)
             previous = ckpt
+        if ab.dagger is not None and upto is None:
+            ckpt = self._dagger(ab, ckpt)
         return ckpt
+
+    def _dagger(self, ab: Ablation, ckpt: Path) -> Path:
+        """The ablation's DAgger rounds on top of its last stage (run in this process)."""
+        from lerobot_muvla.dagger import Dagger, DaggerArgs, dagger_command, dagger_final
+
+        spec = dict(ab.dagger)
+        rounds = spec.pop("rounds", 1) if self.args.dagger_rounds is None else self.args.dagger_rounds
+        spec.pop("rounds", None)
+        if rounds == 0:
+            return ckpt
+        stage = ab.stages[-1]
+        run_dir = stage_dir(self.args.output_root, ab.name, stage)
+        driver_step = spec.pop("driver_step", None)
+        args = DaggerArgs(
+            data=self.args.data / Path(ab.data.get(stage, f"stage{stage}")).parent,
+            checkpoint=ckpt,
+            output_root=self.args.output_root / ab.name / "dagger",
+            driver=None if driver_step is None else run_dir / "checkpoints" / f"{int(driver_step):06d}" / "pretrained_model",
+            rounds=rounds,
+            recipe=self.args.recipes / spec.pop("recipe", "navigator_dagger.json"),
+            driver_overrides={k: str(v) for k, v in spec.pop("driver_overrides", {}).items()},
+            extra=list(self.args.extra),
+            check=not self.args.dry_run,
+            **spec,
+        )
+        print(f"[{ab.name}] dagger: {rounds} round(s)\n  {shlex.join(dagger_command(args))}", flush=True)
+        if self.args.dry_run:
+            return dagger_final(args)
+        return Dagger(args).run()
 
     def _stage(self, ab: Ablation, stage: int, previous: Path | None) -> Path:
         run_dir = stage_dir(self.args.output_root, ab.name, stage)
@@ -228,12 +265,18 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train MUVLA's stages in order through lerobot-train (resumable at every stage).",
         epilog="Flags after `--` go to every lerobot-train run, e.g. -- --steps=200 --policy.device=cuda",
     )
-    p.add_argument("--data", required=True, type=Path, help="folder with stage1/ stage2/ stage3/ datasets")
+    p.add_argument("--data", type=Path, help="folder with stage1/ stage2/ stage3/ datasets (required to train)")
     p.add_argument("--output-root", type=Path, default=Path("outputs/muvla"), help="runs go here")
     p.add_argument("--ablation", default="full", help="an entry of policies/ablations.json (default: full)")
     p.add_argument("--recipes", type=Path, default=DEFAULT_RECIPES, help="folder of recipes + ablations.json")
     p.add_argument("--list", action="store_true", help="list the ablations and exit")
     p.add_argument("--dry-run", action="store_true", help="print the lerobot-train commands only")
+    p.add_argument(
+        "--dagger-rounds",
+        type=int,
+        default=None,
+        help="on-policy rounds after the last stage (default: the ablation's own, e.g. navigator's 1; 0: none)",
+    )
     return p
 
 
@@ -252,9 +295,13 @@ def main(argv: list[str] | None = None) -> int:
             base = f" (continues {ab.base})" if ab.base else ""
             print(f"{name:26s} stages {ab.stages}{base}: {ab.description}")
         return 0
+    if args.data is None:
+        build_parser().error("the following arguments are required: --data")
     try:
         pipeline = Pipeline(
-            PipelineArgs(args.data, args.output_root, args.recipes, args.ablation, extra, args.dry_run)
+            PipelineArgs(
+                args.data, args.output_root, args.recipes, args.ablation, extra, args.dry_run, args.dagger_rounds
+            )
         )
         ckpt = pipeline.run()
     except (FileNotFoundError, ValueError, RuntimeError) as err:

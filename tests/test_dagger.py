@@ -36,7 +36,7 @@ def test_the_oracle_cannot_label():
 @pytest.mark.slow  # two lerobot-train runs and a driven collection (~60 s)
 def test_dagger_round_drives_labels_merges_and_resumes(tmp_path):
     stages = build_fixture(tmp_path / "data", stages=("stage2",))
-    data, trajectories = stages["stage2"].parent, stages["trajectories"]
+    data = stages["stage2"].parent
     bc = tmp_path / "bc"
     _run(
         [
@@ -56,7 +56,6 @@ def test_dagger_round_drives_labels_merges_and_resumes(tmp_path):
     cmd = [
         str(BIN / "muvla-dagger"),
         f"--data={data}",
-        f"--trajectories={trajectories}",
         f"--checkpoint={ckpt}",
         f"--output-root={tmp_path / 'dagger'}",
         "--episodes=2",
@@ -91,3 +90,30 @@ def test_dagger_round_drives_labels_merges_and_resumes(tmp_path):
     assert "training done before, skipping" in again.stdout
     assert "collecting" in again.stdout and "0 collected now" not in again.stderr  # nothing re-played
     assert len(list_trajectories(round1 / "trajectories")) == 2
+
+
+def test_muvla_train_runs_the_navigators_dagger_round_after_its_stage(tmp_path, capsys):
+    from lerobot_muvla.train_pipeline import main
+
+    (tmp_path / "data" / "navigator" / "stage2" / "meta").mkdir(parents=True)
+    (tmp_path / "data" / "navigator" / "stage2" / "meta" / "info.json").write_text("{}")
+    runs = tmp_path / "runs"
+    assert (
+        main([f"--data={tmp_path / 'data'}", f"--output-root={runs}", "--ablation=navigator", "--dry-run"])
+        == 0
+    )
+    text = capsys.readouterr().out
+    stage = runs / "navigator" / "stage2_behavior_cloning"
+    assert "--policy.train_map_encoder=true" in text and "--policy.text_loss_weight=0.0" in text
+    assert f"--driver={stage / 'checkpoints' / '002000' / 'pretrained_model'}" in text
+    assert f"--checkpoint={stage / 'checkpoints' / 'last' / 'pretrained_model'}" in text
+    assert f"--data={tmp_path / 'data' / 'navigator'}" in text and "--policy.action_temperature=1.0" in text
+    final = runs / "navigator" / "dagger" / "round1" / "train" / "checkpoints" / "last" / "pretrained_model"
+    assert json.loads(text.strip().splitlines()[-1])["checkpoint"] == str(final)
+    assert main([f"--data={tmp_path / 'data'}", f"--output-root={runs}", "--ablation=navigator", "--dry-run",
+                 "--dagger-rounds=0"]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert "muvla-dagger" not in text
+    assert json.loads(text.strip().splitlines()[-1])["checkpoint"] == str(
+        stage / "checkpoints" / "last" / "pretrained_model"
+    )

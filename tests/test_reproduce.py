@@ -31,15 +31,23 @@ def test_dry_run_full_profile_lists_every_step(tmp_path, capsys):
         assert f"train/{name}: would run" in text
         assert f"--ablation {name} --recipes policies" in text
         assert f"eval/val/muvla_{name}: would run" in text
-    for split in ("val", "val_open_plan"):
+    for split in ("val", "val_open_plan", "val_large"):
         for agent in ("random", "fbe", "l3mvn", "oracle"):
             assert f"muvla-eval --agent {agent} --split {split} --episodes 500 --seed 0 --json" in text
+        assert f"eval/{split}/muvla_navigator: would run" in text
+    for split in ("val", "val_open_plan"):
         assert f"eval/{split}/muvla_full: would run" in text
+    # The navigator: its own explorer demonstrations with the goal marked, stage 2 only, evaluated
+    # from the checkpoint of its DAgger round.
+    assert "--mix fbe=0.5,l3mvn=0.5 --episodes-per-house 10 --first-house 0 --mark-goal" in text
+    assert "/stages/navigator --stages stage2" in text
+    assert "--checkpoint " + str(tmp_path / "full" / "runs" / "navigator" / "dagger" / "round1" / "train") in text
     assert "eval/val_open_plan/muvla_no_map" not in text  # ablations on val only
     for name in ("full", "no_cot", "no_description", "no_description_no_stage3"):
         assert f"map_understanding/{name}: would run" in text
     assert "lerobot_muvla.report" in text and "--results docs/RESULTS.md" in text
-    assert text.count("would run") == 2 + 4 + 14 + 8 + (14 + 1) + 4 + 1
+    # collect, build, train, agents, MUVLA evaluations (the navigator on 3 splits, full on 2), map, report
+    assert text.count("would run") == 3 + 5 + 15 + 12 + (3 + 2 + 13) + 4 + 1
 
 
 def test_dry_run_small_profile_uses_a_recipes_copy(tmp_path, capsys):

@@ -148,6 +148,10 @@ def render(
         "",
     ]
     verdicts = [targets.beats_demonstrators(tree, s) for s in SPLITS] + [targets.stage_ordering(tree, "val")]
+    verdicts += [
+        targets.beats_demonstrators(tree, s, "muvla_navigator", "the MUVLA navigator", "traj_navigator")
+        for s in SPLITS
+    ]
     for v in verdicts:
         lines += [f"- **{v.claim}: {v.answer}**", *[f"  - {line}" for line in v.lines]]
     lines += ["", "## Plots", ""]

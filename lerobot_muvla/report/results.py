@@ -13,7 +13,7 @@ import shlex
 from dataclasses import dataclass
 from pathlib import Path
 
-SPLITS = ("val", "val_open_plan")
+SPLITS = ("val", "val_open_plan", "val_large")
 METRICS = ("success", "spl", "soft_spl", "distance_to_goal")
 COMMAND_FILE = "command.txt"
 REPO = Path(__file__).resolve().parents[2]
@@ -141,9 +141,9 @@ class OutTree:
             "command": read_command(folder / COMMAND_FILE),
         }
 
-    def demonstrators(self) -> list[str] | None:
-        """The agents behind the main collection's mix (noise variants count as their agent)."""
-        c = self.collection("traj")
+    def demonstrators(self, collection: str = "traj") -> list[str] | None:
+        """The agents behind a collection's mix (noise variants count as their agent)."""
+        c = self.collection(collection)
         mix = (c or {}).get("config", {}).get("mix")
         if not mix:
             return None

@@ -66,14 +66,17 @@ def table1(tree: OutTree) -> str:
     names = list(TABLE1_AGENTS)
     for split in SPLITS:  # agents evaluated beyond the four (e.g. l3mvn_zs) get rows too
         names += [n for n in tree.eval_names(split) if n in AGENT_LABELS and n not in names]
-    rows = [(AGENT_LABELS[n], n) for n in names] + [("MUVLA 1 + 2 + 3", "muvla_full")]
+    rows = [(AGENT_LABELS[n], n) for n in names] + [
+        ("MUVLA 1 + 2 + 3", "muvla_full"),
+        ("MUVLA navigator (BC + DAgger)", "muvla_navigator"),
+    ]
     out = []
     for split in SPLITS:
-        what = (
-            "the default house distribution"
-            if split == "val"
-            else ("open-plan houses, zero-shot: MUVLA is trained on default-style train houses only")
-        )
+        what = {
+            "val": "the default house distribution",
+            "val_open_plan": "open-plan houses, zero-shot: MUVLA is trained on default-style train houses only",
+            "val_large": "large houses, starts at least 4 m from the goal and out of its sight, zero-shot",
+        }[split]
         table, commands, _ = metric_table(tree, split, rows)
         out += [f"**{split}** ({what})", "", table, "", "Commands:", "", *commands, ""]
     return "\n".join(out)

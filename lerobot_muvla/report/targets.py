@@ -101,15 +101,17 @@ def _noise_line(comparisons: list[Comparison]) -> list[str]:
     return [f"{len(unclear)} of {len(comparisons)} differences are within 2 SE: those hold on the means only"]
 
 
-def beats_demonstrators(tree: OutTree, split: str, main: str = "muvla_full") -> Verdict:
-    """MUVLA (main) against every agent of the collection mix, on SR and SPL."""
-    demos = tree.demonstrators()
-    claim = f"MUVLA (1+2+3) beats every demonstrator it learned from on SR and SPL ({split})"
+def beats_demonstrators(
+    tree: OutTree, split: str, main: str = "muvla_full", label: str = "MUVLA (1+2+3)", collection: str = "traj"
+) -> Verdict:
+    """MUVLA (main) against every agent of its collection's mix, on SR and SPL."""
+    demos = tree.demonstrators(collection)
+    claim = f"{label} beats every demonstrator it learned from on SR and SPL ({split})"
     if not demos:
         return Verdict(
-            claim, "not evaluable", ["the demonstration mix is unknown (OUT/traj/collect.json missing)"]
+            claim, "not evaluable", [f"the demonstration mix is unknown (OUT/{collection}/collect.json missing)"]
         )
-    lines, comps = [f"demonstrators (from OUT/traj/collect.json): {', '.join(demos)}"], []
+    lines, comps = [f"demonstrators (from OUT/{collection}/collect.json): {', '.join(demos)}"], []
     mine = tree.eval(split, main)
     for agent in demos:
         for metric, label in TARGET_METRICS:
