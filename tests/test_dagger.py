@@ -117,3 +117,20 @@ def test_muvla_train_runs_the_navigators_dagger_round_after_its_stage(tmp_path, 
     assert json.loads(text.strip().splitlines()[-1])["checkpoint"] == str(
         stage / "checkpoints" / "last" / "pretrained_model"
     )
+
+
+def test_merge_lets_a_dagger_shard_differ_only_in_its_per_shard_build_options():
+    from lerobot_muvla.data.merge import _shared
+
+    cli = {
+        "stop_share": 0.1,
+        "sources": {"stage1": None, "stage2": None},
+        "description_tokens": None,
+        "reward": "progress4",
+    }
+    dagger = {"stop_share": 0.0, "sources": {}, "description_tokens": 416, "reward": "progress4"}
+    assert _shared({"build": cli}, "build") == _shared({"build": dagger}, "build")
+    assert _shared({"build": cli}, "build") != _shared({"build": {**dagger, "reward": "instant"}}, "build")
+    assert _shared({"build": cli}, "build") != _shared(
+        {"build": {**dagger, "sources": {"stage2": ["fbe"]}}}, "build"
+    )

@@ -46,7 +46,8 @@ def test_evaluate_on_the_fixture(tmp_path):
         policy = tiny_policy(seed=0, with_map=use_map, use_map=use_map)
         pre, _ = make_pre_post_processors(policy.config, dataset_stats=None)
         result = evaluate(policy, pre, dataset, n_samples=24, seed=0, batch_size=16, progress=False)
-        expected = [c for c in CONDITIONS if use_map or not c.startswith("map_")]
+        # goal_unmarked only for a policy whose maps mark the goal (the fixture's do not)
+        expected = [c for c in CONDITIONS if (use_map or not c.startswith("map_")) and c != "goal_unmarked"]
         assert list(result["conditions"]) == expected and result["n_samples"] == 24
         for s in result["conditions"].values():
             assert 0.0 <= s["action_accuracy"] <= 1.0 and s["bc_loss"] > 0
@@ -56,3 +57,19 @@ def test_evaluate_on_the_fixture(tmp_path):
 def test_cli_errors_name_the_path(tmp_path, capsys):
     assert main(["--checkpoint", str(tmp_path / "none"), "--dataset", str(tmp_path)]) == 2
     assert "has no config.json" in capsys.readouterr().err
+
+
+def test_unmark_goal_restores_the_category_colour_only_on_goal_pixels():
+    import torch
+
+    from lerobot_muvla.eval.input_use import unmark_goal
+    from lerobot_muvla.mapping.palette import CATEGORY_COLORS, GOAL_COLOR
+
+    maps = torch.rand(2, 4, 3, 8, 8)
+    maps[0, -1, :, 2, 3] = torch.tensor(GOAL_COLOR) / 255
+    maps[1, 0, :, 5, 5] = torch.tensor(GOAL_COLOR) / 255
+    out = unmark_goal(maps, ["Find a chair.", "Find a bed."])
+    assert torch.allclose(out[0, -1, :, 2, 3], torch.tensor(CATEGORY_COLORS["chair"], dtype=torch.float) / 255)
+    assert torch.allclose(out[1, 0, :, 5, 5], torch.tensor(CATEGORY_COLORS["bed"], dtype=torch.float) / 255)
+    changed = (out != maps).any(dim=2)
+    assert changed.sum() == 2  # nothing else moves

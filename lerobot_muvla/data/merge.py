@@ -29,7 +29,9 @@ def _shared(build: dict, key: str):
     """A build setting without its per-shard options."""
     value = build.get(key)
     if key == "build" and isinstance(value, dict):
-        return {k: v for k, v in value.items() if k not in PER_SHARD_BUILD_OPTIONS}
+        value = {k: v for k, v in value.items() if k not in PER_SHARD_BUILD_OPTIONS}
+        # No filter reads {} from a BuildConfig and {stage: None, ...} from build_stages.py's flags.
+        value["sources"] = {k: v for k, v in (value.get("sources") or {}).items() if v is not None}
     return value
 
 

@@ -4,7 +4,9 @@ samples with each input taken away in turn.
 On frames of a stage-2 (or stage-3) dataset, the checkpoint's action logits are computed with the
 real inputs and with one input replaced: the RGB frames (history included) or the map image blanked
 (zeros) or shuffled (every sample gets another sample's), or the instruction shuffled (another
-sample's goal). An input the policy relies on costs accuracy when it is taken away; one it ignores
+sample's goal). A policy trained on maps with the goal marked (``map_mark_goal``) is also scored
+with the mark taken off (``goal_unmarked``: the goal's cells back in their category colour), which
+tells whether it acts on the marked goal. An input the policy relies on costs accuracy when it is taken away; one it ignores
 costs nothing. An ObjectNav policy that ignores the map has no memory beyond its three history
 frames, and one that ignores the instruction searches for every goal alike.
 
@@ -23,8 +25,27 @@ import numpy as np
 from lerobot_muvla.constants import ACTION_STOP
 from lerobot_muvla.data.features import FPS
 
-CONDITIONS = ("real", "rgb_blank", "rgb_shuffled", "map_blank", "map_shuffled", "instruction_shuffled")
-MAP_CONDITIONS = ("map_blank", "map_shuffled")
+CONDITIONS = (
+    "real", "rgb_blank", "rgb_shuffled", "map_blank", "map_shuffled", "instruction_shuffled", "goal_unmarked",
+)  # fmt: skip
+MAP_CONDITIONS = ("map_blank", "map_shuffled", "goal_unmarked")
+
+
+def unmark_goal(maps, tasks):
+    """Map images (..., 3, S, S) in [0, 1] with each sample's GOAL_COLOR pixels drawn in its goal
+    category's own colour: the image an unmarked map would have been."""
+    import torch
+
+    from lerobot_muvla.constants import goal_from_task
+    from lerobot_muvla.mapping.palette import CATEGORY_COLORS, GOAL_COLOR
+
+    out = maps.clone()
+    mark = torch.tensor(GOAL_COLOR, dtype=maps.dtype).view(3, 1, 1) / 255
+    for i, task in enumerate(tasks):
+        colour = torch.tensor(CATEGORY_COLORS[goal_from_task(task)], dtype=maps.dtype).view(3, 1, 1) / 255
+        hit = (maps[i] - mark).abs().amax(dim=-3, keepdim=True) < 0.5 / 255
+        out[i] = torch.where(hit, colour.expand_as(maps[i]), maps[i])
+    return out
 
 
 def derangement(n: int, seed: int) -> np.ndarray:
@@ -80,7 +101,12 @@ def evaluate(policy, preprocessor, dataset, n_samples: int = 400, seed: int = 0,
     indices = _sample_indices(dataset, n_samples, seed)
     perm = torch.from_numpy(derangement(len(indices), seed + 1))
     items = [dataset[i] for i in tqdm(indices, desc="samples", disable=not progress, file=sys.stderr)]
-    conditions = [c for c in CONDITIONS if policy.config.use_map or c not in MAP_CONDITIONS]
+    marked = getattr(policy.config, "map_mark_goal", False)
+    conditions = [
+        c
+        for c in CONDITIONS
+        if (policy.config.use_map or c not in MAP_CONDITIONS) and (marked or c != "goal_unmarked")
+    ]
     outputs: dict[str, list] = {c: [] for c in conditions}
     targets, pads = [], []
     for start in tqdm(range(0, len(items), batch_size), desc="score", disable=not progress, file=sys.stderr):
@@ -100,6 +126,8 @@ def evaluate(policy, preprocessor, dataset, n_samples: int = 400, seed: int = 0,
                 batch[MAP_KEY] = torch.stack([it[MAP_KEY] for it in other])
             elif cond == "instruction_shuffled":
                 batch["task"] = [it["task"] for it in other]
+            elif cond == "goal_unmarked":
+                batch[MAP_KEY] = unmark_goal(raw[MAP_KEY], raw["task"])
             logits, actions, pad = policy.action_logits(preprocessor(batch))
             outputs[cond].append(logits)
             if cond == "real":
