@@ -198,3 +198,23 @@ def test_a_drivers_wrong_stop_is_labelled_not_executed():
     # The driver stops every step; the demonstrator's moves are executed until it stops itself.
     assert len(traj) > 1 and traj.meta["executed_actions"] == traj.action.tolist()
     assert 0 not in traj.action.tolist()[:-1]
+
+
+def test_driven_episodes_build_stage_2_but_not_stage_3(tmp_path):
+    from lerobot_muvla.data.fixture import collect_fixture
+    from lerobot_muvla.data.stages import BuildConfig, build_stages
+    from lerobot_muvla.data.trajectory import list_trajectories, load_trajectory, save_trajectory
+
+    traj = collect_fixture(tmp_path / "traj", n_episodes=1, max_steps=10)
+    path = next(iter(list_trajectories(traj).values()))
+    t = load_trajectory(path)
+    t.meta["driver"] = {"name": "policy:muvla", "beta": 0.0}
+    path.unlink()
+    save_trajectory(traj, t)
+    with pytest.raises(ValueError, match="driven by a policy"):
+        build_stages(
+            BuildConfig(
+                trajectories=[str(traj)], out=str(tmp_path / "out"), stages=("stage3",), progress=False
+            )
+        )
+    assert not (tmp_path / "out" / "stage3").exists()

@@ -223,6 +223,12 @@ def build_stages(cfg: BuildConfig) -> dict:
             raise FileExistsError(f"{Path(cfg.out) / stage} exists; pass --overwrite to replace it")
         if not _selected(index, cfg.sources.get(stage)):
             raise ValueError(f"{stage}: no episode matches sources {cfg.sources.get(stage)}")
+        driven = [i for i in _selected(index, cfg.sources.get(stage)) if index.metas[i].get("driver")]
+        if stage == "stage3" and driven:
+            raise ValueError(
+                f"stage3: episode {driven[0]} (and {len(driven) - 1} more) was driven by a policy (DAgger): its "
+                "labels are the demonstrator's, its rewards the driver's; build stage2 from it (--stages stage2)"
+            )
     all_ids = sorted({i for s in cfg.stages for i in _selected(index, cfg.sources.get(s))})
     lengths = text_lengths(index, all_ids, cfg, tokenizer)
     workers = max(1, min(cfg.workers, len(cfg.stages)))

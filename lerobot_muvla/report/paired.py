@@ -3,7 +3,9 @@ episodes, as a markdown table: A's SR, SPL, SoftSPL and DTG, and A − B on each
 standard error (matched by episode id), so that a difference inside the noise reads as such.
 
 A and B are muvla-eval ``--out`` folders (summary.json + episodes.jsonl); name one ``LABEL=FOLDER``
-to choose its label in the table.
+to choose its label in the table, and join shards of one evaluation (``--first`` / ``--episodes``
+slices of the same episode file) with ``+``: ``LABEL=FOLDER1+FOLDER2`` (their rows together, the
+means recomputed; an episode in two shards is an error).
 """
 
 from __future__ import annotations
@@ -20,13 +22,26 @@ METRICS = (("success", "SR"), ("spl", "SPL"), ("soft_spl", "SoftSPL"), ("distanc
 
 
 def _load(spec: str):
-    label, sep, folder = spec.partition("=")
+    label, sep, folders = spec.partition("=")
     if not sep:
-        label, folder = Path(spec).name, spec
-    result = load_eval(Path(folder), "", label)
-    if result is None:
-        raise FileNotFoundError(f"{folder}/summary.json not found: not a muvla-eval --out folder")
-    return label, result
+        label, folders = Path(spec).name, spec
+    shards = []
+    for folder in folders.split("+"):
+        result = load_eval(Path(folder), "", label)
+        if result is None:
+            raise FileNotFoundError(f"{folder}/summary.json not found: not a muvla-eval --out folder")
+        shards.append(result)
+    if len(shards) == 1:
+        return label, shards[0]
+    from dataclasses import replace
+
+    from lerobot_muvla.eval.metrics import aggregate
+
+    rows = [r for s in shards for r in s.rows]
+    ids = [r["episode_id"] for r in rows]
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"{spec}: an episode appears in more than one shard")
+    return label, replace(shards[0], summary={**shards[0].summary, **aggregate(rows)}, rows=rows)
 
 
 def compare(a_spec: str, b_specs: list[str]) -> dict:

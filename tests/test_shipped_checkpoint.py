@@ -1,0 +1,44 @@
+"""The shipped navigator (checkpoints/muvla_objectnav): LeRobot's pretrained_model layout, the
+decoding its numbers used, no machine paths, and it acts in the simulator through the same agent
+muvla-eval runs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from lerobot_muvla.eval.policy_agent import check_checkpoint
+
+SHIPPED = Path(__file__).resolve().parents[1] / "checkpoints" / "muvla_objectnav"
+
+
+def test_layout_size_and_settings():
+    check_checkpoint(SHIPPED)
+    files = {p.name for p in SHIPPED.iterdir()}
+    assert {"config.json", "model.safetensors", "policy_preprocessor.json", "policy_postprocessor.json",
+            "train_config.json", "README.md"} <= files  # fmt: skip
+    assert sum(p.stat().st_size for p in SHIPPED.iterdir()) < 25 * 2**20
+    config = json.loads((SHIPPED / "config.json").read_text())
+    assert (
+        config["type"] == "muvla" and config["map_mark_goal"] is True and config["action_temperature"] == 1.0
+    )
+    for p in SHIPPED.glob("*.json"):
+        assert "/work/" not in p.read_text() and "/root/" not in p.read_text(), p
+
+
+def test_it_acts_in_the_simulator():
+    from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
+    from lerobot_muvla.eval.policy_agent import PolicyAgent
+    from lerobot_muvla.sim.episodes import load_episodes, pinned_episode_file
+
+    env = ObjectNavEnv(episodes=load_episodes(pinned_episode_file("val"))[:1])
+    agent = PolicyAgent(SHIPPED)
+    obs, _ = env.reset(options={"episode_index": 0})
+    agent.reset(env.sim)
+    actions = []
+    for _ in range(12):
+        actions.append(agent.act(obs))
+        obs, _, terminated, truncated, _ = env.step(actions[-1])
+        if terminated or truncated:
+            break
+    assert set(actions) <= {0, 1, 2, 3} and len(actions) >= 1
