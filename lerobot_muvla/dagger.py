@@ -122,6 +122,19 @@ def demonstrations_identity(stage2: Path) -> dict:
     return collect
 
 
+def check_stage(root: Path, label: str) -> None:
+    """check.py on a round's new episodes, and their dataset card; violations stop the round."""
+    from lerobot_muvla.data.card import write_card
+    from lerobot_muvla.data.check import check_dataset, format_report
+    from lerobot_muvla.data.writer import read_build_info
+
+    violations, summary = check_dataset(root)
+    print(format_report(summary, violations), flush=True)
+    write_card(root, summary, read_build_info(root), violations)
+    if violations:
+        raise RuntimeError(f"{label} {root}: check.py found {len(violations)} violation(s) (above)")
+
+
 def check_pretrained(path: Path) -> None:
     if not (path / "model.safetensors").is_file():
         raise FileNotFoundError(f"{path}/model.safetensors not found: not a pretrained_model folder")
@@ -179,6 +192,7 @@ class Dagger:
                     progress=False,
                 )
             )
+            check_stage(stages / "stage2", label)
             (stages / "stage2" / DONE_FILE).write_text("built\n")
         merged = root / "data" / "stage2"
         if not (merged / DONE_FILE).is_file():
