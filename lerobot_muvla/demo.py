@@ -6,9 +6,12 @@
 4. train MUVLA's three stages briefly, in order, with ``muvla-train`` (three ``lerobot-train`` runs,
    each continuing the previous checkpoint);
 5. evaluate the stage-2 and stage-3 checkpoints with ``muvla-eval --checkpoint`` on the same episodes;
-then print an SR / SPL table with MUVLA rows and write a top-down picture and an episode video.
+6. evaluate the shipped navigator (``checkpoints/muvla_objectnav``) on the same episodes and record
+   one of its episodes;
+then print an SR / SPL table with MUVLA rows and write top-down pictures and episode videos.
 The brief training is a smoke run of the real pipeline, not a trained navigator: its MUVLA rows are
-what a few hundred steps on a few thousand frames give (docs/RESULTS.md has the longer runs).
+what a few hundred steps on a few thousand frames give. The shipped checkpoint is the trained one
+(its model card, checkpoints/muvla_objectnav/README.md, says how it was made).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+SHIPPED = REPO / "checkpoints" / "muvla_objectnav"
 NOT_IN_THE_DEMO = [
     "the ablations (muvla-train --list) and the longer runs of docs/RESULTS.md (make reproduce)",
     "hub push / pull (dataset_scripts/push.py, docs/hub.md)",
@@ -42,8 +46,9 @@ def _run(cmd: list[str], log: Path) -> None:
         raise SystemExit(f"demo: command failed (rc {rc}), log {log}:\n" + "\n".join(tail))
 
 
-def _record_episode(episode, out_dir: Path) -> dict:
-    """Play one oracle episode with rendering on; save its top-down PNG and its video."""
+def _record_episode(episode, out_dir: Path, agent=None, name: str = "oracle") -> dict:
+    """Play one episode (the oracle's unless ``agent`` is given) with rendering on; save its
+    top-down PNG and its video as ``<name>_episode_topdown.png`` / ``<name>_episode.mp4``."""
     from lerobot.utils.io_utils import write_video
 
     from lerobot_muvla.agents import make_agent
@@ -51,7 +56,7 @@ def _record_episode(episode, out_dir: Path) -> dict:
     from lerobot_muvla.sim.topdown import save_topdown_png
 
     env = ObjectNavEnv(episodes=[episode])
-    agent = make_agent("oracle")
+    agent = agent or make_agent("oracle")
     obs, info = env.reset(options={"episode_index": 0})
     agent.reset(env.sim)
     frames = [env.render()]
@@ -60,10 +65,10 @@ def _record_episode(episode, out_dir: Path) -> dict:
         obs, _, term, trunc, info = env.step(agent.act(obs))
         frames.append(env.render())
         done = term or trunc
-    png = out_dir / "oracle_episode_topdown.png"
+    png = out_dir / f"{name}_episode_topdown.png"
     path = [(x, y) for x, y, _ in env.sim.trajectory]
     save_topdown_png(png, env.sim.world.house, path=path, goal_category=episode.goal)
-    video = out_dir / "oracle_episode.mp4"
+    video = out_dir / f"{name}_episode.mp4"
     write_video(video, frames, fps=env.metadata["render_fps"])
     return {
         "topdown_png": str(png),
@@ -97,14 +102,16 @@ def main(argv: list[str] | None = None) -> int:
     py = sys.executable
     episodes = load_episodes(pinned_episode_file("val"))[: args.episodes]
 
-    print(f"[1/5] evaluating agents on {len(episodes)} pinned val episodes", flush=True)
+    if not (SHIPPED / "model.safetensors").is_file():
+        raise SystemExit(f"demo: the shipped checkpoint {SHIPPED} is missing (a partial clone?)")
+    print(f"[1/6] evaluating agents on {len(episodes)} pinned val episodes", flush=True)
     table = {}
     for name in ("random", "fbe", "l3mvn", "oracle"):
         rows = evaluate(make_agent(name, seed=0), episodes)
         table[name] = {"agent": name, **aggregate(rows)}
         write_rows(out / f"eval_{name}", rows, table[name])
 
-    print(f"[2/5] collecting {args.demos} mixed-quality demonstrations on train houses", flush=True)
+    print(f"[2/6] collecting {args.demos} mixed-quality demonstrations on train houses", flush=True)
     traj = out / "trajectories"
     _run(
         [
@@ -123,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         out / "collect.log",
     )
 
-    print("[3/5] building the three stage datasets", flush=True)
+    print("[3/6] building the three stage datasets", flush=True)
     stages = out / "stages"
     _run(
         [
@@ -141,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
 
     steps = {1: max(args.train_steps // 5, 1), 2: args.train_steps, 3: max(args.train_steps // 2, 1)}
     print(
-        f"[4/5] training MUVLA stages 1, 2, 3 with muvla-train ({steps[1]} / {steps[2]} / {steps[3]} steps)",
+        f"[4/6] training MUVLA stages 1, 2, 3 with muvla-train ({steps[1]} / {steps[2]} / {steps[3]} steps)",
         flush=True,
     )
     from lerobot_muvla.reproduce import write_recipes
@@ -164,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     print(
-        "[5/5] evaluating the MUVLA checkpoints with the same metrics; recording an oracle episode",
+        "[5/6] evaluating the smoke-run checkpoints with the same metrics; recording an oracle episode",
         flush=True,
     )
     checkpoints = {}
@@ -188,6 +195,26 @@ def main(argv: list[str] | None = None) -> int:
         table[label] = json.loads((out / f"eval_muvla_stage{n}" / "summary.json").read_text())
     longest = max(episodes, key=lambda e: e.geodesic_distance)  # the most to look at
     media = _record_episode(longest, out)
+
+    print(f"[6/6] evaluating the shipped navigator {SHIPPED.relative_to(REPO)}; recording its episode", flush=True)
+    _run(
+        [
+            str(Path(py).parent / "muvla-eval"),
+            "--checkpoint",
+            str(SHIPPED),
+            "--episodes",
+            str(len(episodes)),
+            "--json",
+            "--out",
+            str(out / "eval_muvla_shipped"),
+        ],
+        out / "eval_muvla_shipped.log",
+    )
+    table["muvla (shipped checkpoint)"] = json.loads((out / "eval_muvla_shipped" / "summary.json").read_text())
+    from lerobot_muvla.eval.policy_agent import PolicyAgent
+
+    media["navigator"] = _record_episode(longest, out, PolicyAgent(SHIPPED), "muvla_shipped")
+    checkpoints["shipped"] = str(SHIPPED)
 
     print()
     print(
@@ -213,7 +240,11 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"\nOutputs in {out}/: eval_*/ (per-episode JSONL), trajectories/, stages/stage{{1,2,3}}/, train/full/,"
     )
-    print(f"  {Path(media['topdown_png']).name}, {Path(media['video']).name}, *.log, summary.json")
+    shipped = media["navigator"]
+    print(
+        f"  {Path(media['topdown_png']).name}, {Path(media['video']).name}, {Path(shipped['topdown_png']).name}, "
+        f"{Path(shipped['video']).name}, *.log, summary.json"
+    )
     print(json.dumps(summary))
     return 0
 

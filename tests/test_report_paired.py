@@ -38,3 +38,18 @@ def test_paired_difference_by_hand_and_shards(tmp_path, capsys):
     with pytest.raises(ValueError, match="more than one shard"):
         compare(f"A={tmp_path / 'a0'}+{tmp_path / 'a0'}", [f"B={tmp_path / 'b'}"])
     assert main([str(tmp_path / "missing"), str(tmp_path / "b")]) == 1
+
+
+def test_an_interrupted_evaluation_counts_its_finished_episodes(tmp_path):
+    b = [_row(i, 1.0, 0.5) for i in range(4)]
+    _eval(tmp_path / "b", b)
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "episodes.jsonl.partial").write_text(
+        "".join(json.dumps(_row(i, 0.0, 0.0)) + "\n" for i in range(3))
+    )
+    out = compare(f"A={tmp_path / 'a'}", [f"B={tmp_path / 'b'}"])
+    assert (
+        out["n"] == 3
+        and out["against"]["B"]["success"]["n"] == 3
+        and out["against"]["B"]["success"]["diff"] == -1.0
+    )

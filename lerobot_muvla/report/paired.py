@@ -5,7 +5,8 @@ standard error (matched by episode id), so that a difference inside the noise re
 A and B are muvla-eval ``--out`` folders (summary.json + episodes.jsonl); name one ``LABEL=FOLDER``
 to choose its label in the table, and join shards of one evaluation (``--first`` / ``--episodes``
 slices of the same episode file) with ``+``: ``LABEL=FOLDER1+FOLDER2`` (their rows together, the
-means recomputed; an episode in two shards is an error).
+means recomputed; an episode in two shards is an error). An interrupted evaluation (no summary.json
+yet, its finished episodes in episodes.jsonl.partial) counts with the episodes it finished.
 """
 
 from __future__ import annotations
@@ -25,23 +26,38 @@ def _load(spec: str):
     label, sep, folders = spec.partition("=")
     if not sep:
         label, folders = Path(spec).name, spec
+    from dataclasses import replace
+
+    from lerobot_muvla.eval.metrics import aggregate
+
     shards = []
     for folder in folders.split("+"):
-        result = load_eval(Path(folder), "", label)
+        result = load_eval(Path(folder), "", label) or _interrupted(Path(folder), label)
         if result is None:
             raise FileNotFoundError(f"{folder}/summary.json not found: not a muvla-eval --out folder")
         shards.append(result)
     if len(shards) == 1:
         return label, shards[0]
-    from dataclasses import replace
-
-    from lerobot_muvla.eval.metrics import aggregate
 
     rows = [r for s in shards for r in s.rows]
     ids = [r["episode_id"] for r in rows]
     if len(set(ids)) != len(ids):
         raise ValueError(f"{spec}: an episode appears in more than one shard")
     return label, replace(shards[0], summary={**shards[0].summary, **aggregate(rows)}, rows=rows)
+
+
+def _interrupted(folder: Path, label: str):
+    """An interrupted muvla-eval's finished episodes (episodes.jsonl.partial), or None."""
+    from lerobot_muvla.eval.metrics import aggregate
+    from lerobot_muvla.report.results import EvalResult
+
+    partial = folder / "episodes.jsonl.partial"
+    if not partial.is_file():
+        return None
+    rows = [json.loads(line) for line in partial.read_text().splitlines() if line.strip()]
+    if not rows:
+        return None
+    return EvalResult("", label, aggregate(rows), rows, None, folder)
 
 
 def compare(a_spec: str, b_specs: list[str]) -> dict:
