@@ -37,6 +37,7 @@ from lerobot_muvla.train_pipeline import (
     checkpoint_of,
     flag,
     flatten,
+    split_extra,
 )
 
 DEFAULT_RECIPE = "navigator_dagger.json"
@@ -308,11 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    extra: list[str] = []
-    if "--" in argv:
-        i = argv.index("--")
-        argv, extra = argv[:i], argv[i + 1 :]
+    argv, extra = split_extra(sys.argv[1:] if argv is None else argv)
     overrides = {}
     rest = []
     for a in argv:

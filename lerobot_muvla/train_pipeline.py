@@ -254,6 +254,14 @@ class Pipeline:
         return [_lerobot_train(), *(flag(k, v) for k, v in recipe.items())]
 
 
+def split_extra(argv: list[str]) -> tuple[list[str], list[str]]:
+    """(our arguments, the lerobot-train flags after ``--``)."""
+    if "--" not in argv:
+        return list(argv), []
+    i = argv.index("--")
+    return argv[:i], argv[i + 1 :]
+
+
 def _lerobot_train() -> str:
     exe = Path(sys.executable).parent / "lerobot-train"
     return str(exe) if exe.exists() else "lerobot-train"
@@ -281,11 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    extra: list[str] = []
-    if "--" in argv:
-        i = argv.index("--")
-        argv, extra = argv[:i], argv[i + 1 :]
+    argv, extra = split_extra(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     if args.list:
         for name, ab in load_ablations(args.recipes).items():
