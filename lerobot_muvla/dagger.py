@@ -21,12 +21,9 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import shlex
 import shutil
-import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,6 +34,7 @@ from lerobot_muvla.train_pipeline import (
     checkpoint_of,
     flag,
     flatten,
+    run_to_done,
     split_extra,
 )
 
@@ -263,17 +261,7 @@ class Dagger:
             cmd = [_lerobot_train(), *(flag(k, v) for k, v in recipe.items())]
         cmd += self.args.extra
         print(f"{label} training\n  {shlex.join(cmd)}", flush=True)
-        start = time.time()
-        env = {**os.environ, "HF_HUB_OFFLINE": os.environ.get("HF_HUB_OFFLINE", "1")}
-        result = subprocess.run(cmd, env=env, check=False)
-        if result.returncode != 0 or not ckpt.is_dir():
-            raise RuntimeError(
-                f"{label} lerobot-train exited with {result.returncode}; rerun muvla-dagger to resume"
-            )
-        (run_dir / DONE_FILE).write_text(
-            json.dumps({"command": cmd, "seconds": round(time.time() - start, 1)}, indent=2) + "\n"
-        )
-        return ckpt
+        return run_to_done(cmd, run_dir, label, "muvla-dagger")
 
 
 def build_parser() -> argparse.ArgumentParser:

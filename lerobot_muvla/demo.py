@@ -46,6 +46,14 @@ def _run(cmd: list[str], log: Path) -> None:
         raise SystemExit(f"demo: command failed (rc {rc}), log {log}:\n" + "\n".join(tail))
 
 
+def _eval_checkpoint(ckpt: Path, n_episodes: int, folder: Path) -> dict:
+    """muvla-eval on the first ``n_episodes`` pinned val episodes (log beside ``folder``); its summary."""
+    muvla_eval = Path(sys.executable).parent / "muvla-eval"
+    cmd = [str(muvla_eval), "--checkpoint", str(ckpt), "--episodes", str(n_episodes), "--json", "--out", str(folder)]
+    _run(cmd, folder.with_suffix(".log"))
+    return json.loads((folder / "summary.json").read_text())
+
+
 def _record_episode(episode, out_dir: Path, agent=None, name: str = "oracle") -> dict:
     """Play one episode (the oracle's unless ``agent`` is given) with rendering on; save its
     top-down PNG and its video as ``<name>_episode_topdown.png`` / ``<name>_episode.mp4``."""
@@ -178,39 +186,13 @@ def main(argv: list[str] | None = None) -> int:
     for n, name in ((2, "behavior_cloning"), (3, "reward_amplification")):
         ckpt = train / "full" / f"stage{n}_{name}"
         checkpoints[n] = str(ckpt)
-        _run(
-            [
-                str(Path(py).parent / "muvla-eval"),
-                "--checkpoint",
-                str(ckpt),
-                "--episodes",
-                str(len(episodes)),
-                "--json",
-                "--out",
-                str(out / f"eval_muvla_stage{n}"),
-            ],
-            out / f"eval_muvla_stage{n}.log",
-        )
         label = "muvla 1+2 (smoke run)" if n == 2 else "muvla 1+2+3 (smoke run)"
-        table[label] = json.loads((out / f"eval_muvla_stage{n}" / "summary.json").read_text())
+        table[label] = _eval_checkpoint(ckpt, len(episodes), out / f"eval_muvla_stage{n}")
     longest = max(episodes, key=lambda e: e.geodesic_distance)  # the most to look at
     media = _record_episode(longest, out)
 
     print(f"[6/6] evaluating the shipped navigator {SHIPPED.relative_to(REPO)}; recording its episode", flush=True)
-    _run(
-        [
-            str(Path(py).parent / "muvla-eval"),
-            "--checkpoint",
-            str(SHIPPED),
-            "--episodes",
-            str(len(episodes)),
-            "--json",
-            "--out",
-            str(out / "eval_muvla_shipped"),
-        ],
-        out / "eval_muvla_shipped.log",
-    )
-    table["muvla (shipped checkpoint)"] = json.loads((out / "eval_muvla_shipped" / "summary.json").read_text())
+    table["muvla (shipped checkpoint)"] = _eval_checkpoint(SHIPPED, len(episodes), out / "eval_muvla_shipped")
     from lerobot_muvla.eval.policy_agent import PolicyAgent
 
     media["navigator"] = _record_episode(longest, out, PolicyAgent(SHIPPED), "muvla_shipped")

@@ -219,17 +219,7 @@ class Pipeline:
         print("  " + shlex.join(cmd), flush=True)
         if self.args.dry_run:
             return ckpt
-        start = time.time()
-        env = {**os.environ, "HF_HUB_OFFLINE": os.environ.get("HF_HUB_OFFLINE", "1")}
-        result = subprocess.run(cmd, env=env, check=False)
-        if result.returncode != 0 or not ckpt.is_dir():
-            raise RuntimeError(
-                f"{label}: lerobot-train exited with {result.returncode}"
-                f"{'' if ckpt.is_dir() else ' and wrote no checkpoint'}; rerun muvla-train to resume"
-            )
-        (run_dir / DONE_FILE).write_text(
-            json.dumps({"command": cmd, "seconds": round(time.time() - start, 1)}, indent=2) + "\n"
-        )
+        run_to_done(cmd, run_dir, f"{label}:", "muvla-train")
         return ckpt
 
     def _fresh_command(self, ab: Ablation, stage: int, previous: Path | None, run_dir: Path) -> list[str]:
@@ -252,6 +242,24 @@ class Pipeline:
             recipe.pop("policy.type", None)
             recipe["policy.path"] = str(previous)
         return [_lerobot_train(), *(flag(k, v) for k, v in recipe.items())]
+
+
+def run_to_done(cmd: list[str], run_dir: Path, label: str, rerun: str) -> Path:
+    """Run a lerobot-train command into ``run_dir``; on success write its DONE marker (the command and
+    wall time), else raise naming ``rerun``, the command that resumes it. Returns the checkpoint."""
+    ckpt = checkpoint_of(run_dir)
+    start = time.time()
+    env = {**os.environ, "HF_HUB_OFFLINE": os.environ.get("HF_HUB_OFFLINE", "1")}
+    result = subprocess.run(cmd, env=env, check=False)
+    if result.returncode != 0 or not ckpt.is_dir():
+        raise RuntimeError(
+            f"{label} lerobot-train exited with {result.returncode}"
+            f"{'' if ckpt.is_dir() else ' and wrote no checkpoint'}; rerun {rerun} to resume"
+        )
+    (run_dir / DONE_FILE).write_text(
+        json.dumps({"command": cmd, "seconds": round(time.time() - start, 1)}, indent=2) + "\n"
+    )
+    return ckpt
 
 
 def split_extra(argv: list[str]) -> tuple[list[str], list[str]]:
