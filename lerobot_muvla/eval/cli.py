@@ -51,6 +51,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=int, default=128)
     p.add_argument("--height", type=int, default=128)
     p.add_argument("--out", default=None, help="directory for episodes.jsonl and summary.json")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes, each playing a contiguous slice into OUT/shards/ (needs --out); the merged "
+        "rows are those of one process, and a rerun after an interruption plays only unfinished shards",
+    )
     p.add_argument("--json", action="store_true", help="print only the summary JSON on stdout")
     p.epilog = (
         "With --checkpoint, --policy.KEY=VALUE sets a field of the checkpoint's config as in "
@@ -127,6 +134,75 @@ def make_player(args, checkpoint, overrides: dict[str, str]):
     return agent, agent.name
 
 
+def shard_argv(args, checkpoint, overrides: dict[str, str], episode_file) -> list[str]:
+    """The flags every shard shares: who plays, which episodes file, seed and size, the overrides."""
+    who = (
+        ["--agent", args.agent]
+        if checkpoint is None
+        else ["--checkpoint", str(checkpoint), "--device", args.device]
+    )
+    source = ["--split", args.split] if args.episode_file is None else ["--episode-file", str(episode_file)]
+    sizes = ["--seed", str(args.seed), "--width", str(args.width), "--height", str(args.height), "--json"]
+    return [*who, *source, *sizes, *(f"--policy.{k}={v}" for k, v in overrides.items())]
+
+
+class EvalFailed(Exception):
+    """A run that could not finish: the message for the user, and the exit status."""
+
+    def __init__(self, message: str, status: int = 2):
+        super().__init__(message)
+        self.status = status
+
+
+def play(args, checkpoint, overrides: dict[str, str], episodes: list, log) -> tuple[list, str]:
+    """(rows, agent name) of the episodes played in this process, each row appended to log as it ends."""
+    from lerobot_muvla.eval.run import evaluate
+
+    try:
+        agent, name = make_player(args, checkpoint, overrides)
+    except (FileNotFoundError, ValueError) as e:  # e.g. a --policy.* value the config refuses
+        if log is not None:
+            log.close()
+        raise EvalFailed(str(e)) from None
+    try:
+        on_row = log.append if log is not None else None
+        return evaluate(agent, episodes, width=args.width, height=args.height, on_row=on_row), name
+    except BaseException as e:
+        if log is not None:
+            log.close()
+            if log.n_rows:
+                print(f"muvla-eval: the {log.n_rows} finished episodes are in {log.path}", file=sys.stderr)
+        if isinstance(e, KeyboardInterrupt):
+            raise EvalFailed("interrupted", status=130) from None
+        raise
+
+
+def run_sharded(args, checkpoint, overrides: dict[str, str], episode_file, count: int) -> tuple[list, str]:
+    """(rows in order, agent name) of --workers shards of the selected episodes, each shard a
+    muvla-eval process of its own."""
+    from lerobot_muvla.eval.shards import ShardError, plan_shards, run_shards
+
+    name = args.agent
+    if checkpoint is not None:
+        from lerobot_muvla.eval.policy_agent import load_policy_config
+
+        try:  # a --policy.* value the config refuses fails here, not in every shard
+            name = f"policy:{load_policy_config(checkpoint, args.device, overrides).type}"
+        except ValueError as e:
+            raise EvalFailed(str(e)) from None
+    shards = plan_shards(
+        shard_argv(args, checkpoint, overrides, episode_file), args.first, count, Path(args.out), args.workers
+    )
+    try:
+        return run_shards(shards, name), name
+    except ShardError as e:
+        raise EvalFailed(str(e), status=1) from None
+    except KeyboardInterrupt:
+        raise EvalFailed(
+            f"interrupted; the finished shards are kept in {Path(args.out) / 'shards'}", 130
+        ) from None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -136,8 +212,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if overrides and args.checkpoint is None:
         parser.error(f"--policy.{next(iter(overrides))} needs --checkpoint")
+    if args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
+    if args.workers > 1 and not args.out:
+        parser.error("--workers needs --out (the shards' rows are kept there)")
     from lerobot_muvla.eval.policy_agent import check_checkpoint
-    from lerobot_muvla.eval.run import evaluate
+    from lerobot_muvla.eval.run import RowLog, write_rows
 
     # Every input is checked before the first episode (the slow policy load comes last).
     try:
@@ -149,22 +229,13 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ValueError) as e:
         return fail(str(e))
     try:
-        agent, name = make_player(args, checkpoint, overrides)
-    except (FileNotFoundError, ValueError) as e:  # e.g. a --policy.* value the config refuses
-        if log is not None:
-            log.close()
-        return fail(str(e))
-    try:
-        on_row = log.append if log is not None else None
-        rows = evaluate(agent, episodes, width=args.width, height=args.height, on_row=on_row)
-    except BaseException as e:
-        if log is not None:
-            log.close()
-            if log.n_rows:
-                print(f"muvla-eval: the {log.n_rows} finished episodes are in {log.path}", file=sys.stderr)
-        if isinstance(e, KeyboardInterrupt):
-            return fail("interrupted", status=130)
-        raise
+        if args.workers > 1:
+            log.close()  # it was the check that --out can be written: the shards write the rows
+            rows, name = run_sharded(args, checkpoint, overrides, path, len(episodes))
+        else:
+            rows, name = play(args, checkpoint, overrides, episodes, log)
+    except EvalFailed as e:
+        return fail(str(e), e.status)
     # Which episodes these are: a split's pinned file, or an explicit file (then no split is claimed).
     source = (
         {"split": args.split}
@@ -173,11 +244,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     summary = {"agent": name, **source, "first": args.first, **aggregate(rows)}
     write_error = None
-    if log is not None:
+    if args.out:
         try:
-            log.finish(summary)
+            if args.workers == 1:
+                log.finish(summary)
+            else:
+                write_rows(args.out, rows, summary)
         except OSError as e:
-            rows_at = log.path if log.path.exists() else log.out / "episodes.jsonl"
+            rows_at = Path(args.out) / ("shards" if args.workers > 1 else RowLog.PARTIAL)
+            rows_at = rows_at if rows_at.exists() else Path(args.out) / "episodes.jsonl"
             write_error = f"writing {args.out} failed ({e}); the episode rows are in {rows_at}"
     if not args.json:
         label = args.split if args.episode_file is None else str(args.episode_file)

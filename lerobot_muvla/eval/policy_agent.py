@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import json
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -116,10 +117,33 @@ def apply_overrides(config, overrides: dict[str, str]) -> None:
         setattr(config, key, value)
 
 
+def load_policy_config(path: Path, device: str = "cpu", overrides: dict[str, str] | None = None):
+    """The checkpoint's config with ``device`` and the ``--policy.KEY=VALUE`` overrides applied; a
+    config that does not decode or an override it refuses is a ValueError naming it."""
+    import draccus
+    from lerobot.configs import PreTrainedConfig
+
+    import lerobot_muvla.lerobot_plugin  # noqa: F401  (registers muvla, its processor steps)
+
+    try:
+        config = PreTrainedConfig.from_pretrained(path)
+    except draccus.utils.DraccusException as e:  # a field of another version, a mistyped value
+        raise ValueError(f"{path / 'config.json'} does not decode as a MUVLA config: {e}") from None
+    config.device = device
+    apply_overrides(config, overrides or {})
+    return config
+
+
+def episode_seed(seed: int, episode_id: str) -> int:
+    """The torch seed of one episode: a function of the agent seed and the episode id only."""
+    return int(np.random.SeedSequence([seed, zlib.crc32(episode_id.encode())]).generate_state(1)[0])
+
+
 class PolicyAgent:
     """Agent protocol (reset(sim), act(obs) -> action id) over a PreTrainedPolicy checkpoint.
-    ``seed`` seeds torch once, so a sampling policy (MUVLA's action_temperature > 0) plays the same
-    episodes the same way."""
+    Each episode reseeds torch from (``seed``, episode id), as the agents seed their own streams, so a
+    sampling policy (MUVLA's action_temperature > 0) plays an episode the same way whichever episodes
+    ran before it in the process: a sharded evaluation gives the rows of one process."""
 
     def __init__(
         self,
@@ -129,19 +153,11 @@ class PolicyAgent:
         seed: int = 0,
     ):
         self.path = check_checkpoint(checkpoint)  # fail fast, before the slow imports
-        import draccus
         import torch
-        from lerobot.configs import PreTrainedConfig
         from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
-        import lerobot_muvla.lerobot_plugin  # noqa: F401  (registers muvla, its processor steps)
-
-        try:
-            config = PreTrainedConfig.from_pretrained(self.path)
-        except draccus.utils.DraccusException as e:  # a field of another version, a mistyped value
-            raise ValueError(f"{self.path / 'config.json'} does not decode as a MUVLA config: {e}") from None
-        config.device = device
-        apply_overrides(config, overrides or {})
+        config = load_policy_config(self.path, device, overrides)
+        self.seed = seed
         torch.manual_seed(seed)
         self.policy = get_policy_class(config.type).from_pretrained(self.path, config=config)
         self.policy.eval()
@@ -154,8 +170,11 @@ class PolicyAgent:
         self._task = ""
 
     def reset(self, sim) -> None:
+        import torch
+
         from lerobot_muvla.constants import task_description
 
+        torch.manual_seed(episode_seed(self.seed, sim.episode.episode_id))
         self.policy.reset()
         self.preprocessor.reset()
         self._task = task_description(sim.episode.goal)
