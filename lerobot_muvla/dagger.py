@@ -27,13 +27,13 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lerobot_muvla.train_pipeline import (
+from lerobot_muvla.lerobot_train import (
     DEFAULT_RECIPES,
     DONE_FILE,
-    _lerobot_train,
     checkpoint_of,
     flag,
     flatten,
+    lerobot_train_executable,
     run_to_done,
     split_extra,
 )
@@ -244,7 +244,7 @@ class Dagger:
             print(f"{label} training done before, skipping ({ckpt})", flush=True)
             return ckpt
         if ckpt.is_dir():
-            cmd = [_lerobot_train(), f"--config_path={ckpt / 'train_config.json'}", "--resume=true"]
+            cmd = [lerobot_train_executable(), f"--config_path={ckpt / 'train_config.json'}", "--resume=true"]
         else:
             if run_dir.exists():
                 shutil.rmtree(run_dir)
@@ -258,7 +258,7 @@ class Dagger:
                     "output_dir": str(run_dir),
                 }
             )
-            cmd = [_lerobot_train(), *(flag(k, v) for k, v in recipe.items())]
+            cmd = [lerobot_train_executable(), *(flag(k, v) for k, v in recipe.items())]
         cmd += self.args.extra
         print(f"{label} training\n  {shlex.join(cmd)}", flush=True)
         return run_to_done(cmd, run_dir, label, "muvla-dagger")

@@ -100,9 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = p.parse_args(argv)
     from lerobot_muvla.agents import make_agent
-    from lerobot_muvla.eval.metrics import aggregate
     from lerobot_muvla.eval.run import evaluate, write_rows
     from lerobot_muvla.sim.episodes import load_episodes, pinned_episode_file
+    from lerobot_muvla.sim.metrics import aggregate
 
     t0 = time.perf_counter()
     out = Path(args.out).resolve()

@@ -42,14 +42,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lerobot_muvla.agents.registry import AGENT_NAMES
 from lerobot_muvla.atomic_write import write_text_atomic
+from lerobot_muvla.lerobot_train import DONE_FILE, checkpoint_of
+from lerobot_muvla.sim.episodes import EVAL_SPLITS
 from lerobot_muvla.subprocess_runner import SubprocessRunner
 from lerobot_muvla.train_pipeline import (
     ABLATIONS_FILE,
-    DONE_FILE,
     STAGE_NAMES,
     Ablation,
-    checkpoint_of,
     load_ablations,
     recipe_path,
     stage_dir,
@@ -57,8 +58,6 @@ from lerobot_muvla.train_pipeline import (
 
 REPO = Path(__file__).resolve().parent.parent
 PHASES = ("collect", "build", "train", "eval", "report")
-AGENTS = ("random", "fbe", "l3mvn", "l3mvn_zs", "oracle")
-SPLITS = ("val", "val_open_plan", "val_large")
 REWARD_VARIANTS = ("instant", "turning")
 COMMAND_FILE = "command.txt"
 # Train houses of an index range are first_house + i // E and, as a fallback, FALLBACK + that.
@@ -213,11 +212,11 @@ def load_profile(path: str | os.PathLike) -> Profile:
     eval_spec = EvalSpec(
         episodes=ev.get("episodes", int, minimum=1),
         seed=ev.get("seed", int, 0),
-        agents=ev.names("agents", AGENTS, ["random", "fbe", "l3mvn", "oracle"]),
-        agent_splits=ev.names("agent_splits", SPLITS, list(SPLITS)),
+        agents=ev.names("agents", AGENT_NAMES, ["random", "fbe", "l3mvn", "oracle"]),
+        agent_splits=ev.names("agent_splits", EVAL_SPLITS, list(EVAL_SPLITS)),
         main_ablation=ev.get("main_ablation", str, "full"),
-        main_splits=ev.names("main_splits", SPLITS, list(SPLITS)),
-        ablation_splits=ev.names("ablation_splits", SPLITS, ["val"]),
+        main_splits=ev.names("main_splits", EVAL_SPLITS, list(EVAL_SPLITS)),
+        ablation_splits=ev.names("ablation_splits", EVAL_SPLITS, ["val"]),
         device=ev.get("device", str, "cpu"),
     )
     mu = _Reader(path, "map_understanding", top.get("map_understanding", dict, {}))
@@ -246,7 +245,7 @@ def load_profile(path: str | os.PathLike) -> Profile:
         results=report.get("results", str, "{out}/RESULTS.md"),
         images=report.get("images", str, "{out}/images"),
         navigator=_collect_spec(path, "navigator.collect", nav.get("collect", dict)) if nav else None,
-        navigator_splits=nav.names("splits", SPLITS, ["val"]) if nav else [],
+        navigator_splits=nav.names("splits", EVAL_SPLITS, ["val"]) if nav else [],
     )
     _check_profile(profile)
     return profile

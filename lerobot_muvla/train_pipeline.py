@@ -14,23 +14,24 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
 import shutil
-import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-STAGE_NAMES = {1: "map_understanding", 2: "behavior_cloning", 3: "reward_amplification"}
-DONE_FILE = "DONE"
-REPO_ROOT = Path(__file__).resolve().parent.parent
-# The checkout's policies/ (editable installs), else the copy a wheel installs under <prefix>/share.
-DEFAULT_RECIPES = next(
-    (d for d in (REPO_ROOT / "policies", Path(sys.prefix) / "share" / "lerobot_muvla" / "policies") if d.is_dir()),
-    REPO_ROOT / "policies",
+from lerobot_muvla.lerobot_train import (
+    DEFAULT_RECIPES,
+    DONE_FILE,
+    checkpoint_of,
+    flag,
+    flatten,
+    lerobot_train_executable,
+    run_to_done,
+    split_extra,
 )
+
+STAGE_NAMES = {1: "map_understanding", 2: "behavior_cloning", 3: "reward_amplification"}
 ABLATIONS_FILE = "ablations.json"
 
 
@@ -54,28 +55,6 @@ class Ablation:
 
 def recipe_path(recipes: Path, stage: int) -> Path:
     return recipes / f"stage{stage}_{STAGE_NAMES[stage]}.json"
-
-
-def flatten(tree: dict, prefix: str = "") -> dict[str, object]:
-    """{"policy": {"stage": "x"}} -> {"policy.stage": "x"} (the dotted names lerobot-train parses)."""
-    out: dict[str, object] = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            out.update(flatten(value, f"{name}."))
-        else:
-            out[name] = value
-    return out
-
-
-def flag(name: str, value: object) -> str:
-    if isinstance(value, bool):
-        value = str(value).lower()
-    elif isinstance(value, list | tuple):
-        value = json.dumps(list(value))
-    elif value is None:
-        value = "null"
-    return f"--{name}={value}"
 
 
 def load_ablations(recipes: Path) -> dict[str, Ablation]:
@@ -120,10 +99,6 @@ def load_ablations(recipes: Path) -> dict[str, Ablation]:
 
 def stage_dir(output_root: Path, ablation: str, stage: int) -> Path:
     return output_root / ablation / f"stage{stage}_{STAGE_NAMES[stage]}"
-
-
-def checkpoint_of(run_dir: Path) -> Path:
-    return run_dir / "checkpoints" / "last" / "pretrained_model"
 
 
 @dataclass
@@ -186,7 +161,9 @@ class Pipeline:
             data=self.args.data / Path(ab.data.get(stage, f"stage{stage}")).parent,
             checkpoint=ckpt,
             output_root=self.args.output_root / ab.name / "dagger",
-            driver=None if driver_step is None else run_dir / "checkpoints" / f"{int(driver_step):06d}" / "pretrained_model",
+            driver=None
+            if driver_step is None
+            else run_dir / "checkpoints" / f"{int(driver_step):06d}" / "pretrained_model",
             rounds=rounds,
             recipe=self.args.recipes / spec.pop("recipe", "navigator_dagger.json"),
             driver_overrides={k: str(v) for k, v in spec.pop("driver_overrides", {}).items()},
@@ -207,7 +184,7 @@ class Pipeline:
             print(f"{label}: done before, skipping ({ckpt})", flush=True)
             return ckpt
         if ckpt.is_dir():
-            cmd = [_lerobot_train(), f"--config_path={ckpt / 'train_config.json'}", "--resume=true"]
+            cmd = [lerobot_train_executable(), f"--config_path={ckpt / 'train_config.json'}", "--resume=true"]
             print(f"{label}: resuming from {ckpt.resolve()}", flush=True)
         else:
             if run_dir.exists() and not self.args.dry_run:
@@ -241,38 +218,7 @@ class Pipeline:
         if previous is not None:
             recipe.pop("policy.type", None)
             recipe["policy.path"] = str(previous)
-        return [_lerobot_train(), *(flag(k, v) for k, v in recipe.items())]
-
-
-def run_to_done(cmd: list[str], run_dir: Path, label: str, rerun: str) -> Path:
-    """Run a lerobot-train command into ``run_dir``; on success write its DONE marker (the command and
-    wall time), else raise naming ``rerun``, the command that resumes it. Returns the checkpoint."""
-    ckpt = checkpoint_of(run_dir)
-    start = time.time()
-    env = {**os.environ, "HF_HUB_OFFLINE": os.environ.get("HF_HUB_OFFLINE", "1")}
-    result = subprocess.run(cmd, env=env, check=False)
-    if result.returncode != 0 or not ckpt.is_dir():
-        raise RuntimeError(
-            f"{label} lerobot-train exited with {result.returncode}"
-            f"{'' if ckpt.is_dir() else ' and wrote no checkpoint'}; rerun {rerun} to resume"
-        )
-    (run_dir / DONE_FILE).write_text(
-        json.dumps({"command": cmd, "seconds": round(time.time() - start, 1)}, indent=2) + "\n"
-    )
-    return ckpt
-
-
-def split_extra(argv: list[str]) -> tuple[list[str], list[str]]:
-    """(our arguments, the lerobot-train flags after ``--``)."""
-    if "--" not in argv:
-        return list(argv), []
-    i = argv.index("--")
-    return argv[:i], argv[i + 1 :]
-
-
-def _lerobot_train() -> str:
-    exe = Path(sys.executable).parent / "lerobot-train"
-    return str(exe) if exe.exists() else "lerobot-train"
+        return [lerobot_train_executable(), *(flag(k, v) for k, v in recipe.items())]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -281,7 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train MUVLA's stages in order through lerobot-train (resumable at every stage).",
         epilog="Flags after `--` go to every lerobot-train run, e.g. -- --steps=200 --policy.device=cuda",
     )
-    p.add_argument("--data", type=Path, help="folder with stage1/ stage2/ stage3/ datasets (required to train)")
+    p.add_argument(
+        "--data", type=Path, help="folder with stage1/ stage2/ stage3/ datasets (required to train)"
+    )
     p.add_argument("--output-root", type=Path, default=Path("outputs/muvla"), help="runs go here")
     p.add_argument("--ablation", default="full", help="an entry of policies/ablations.json (default: full)")
     p.add_argument("--recipes", type=Path, default=DEFAULT_RECIPES, help="folder of recipes + ablations.json")
@@ -312,7 +260,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         pipeline = Pipeline(
             PipelineArgs(
-                args.data, args.output_root, args.recipes, args.ablation, extra, args.dry_run, args.dagger_rounds
+                args.data,
+                args.output_root,
+                args.recipes,
+                args.ablation,
+                extra,
+                args.dry_run,
+                args.dagger_rounds,
             )
         )
         ckpt = pipeline.run()

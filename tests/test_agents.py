@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from lerobot_muvla.agents import AGENTS, make_agent
+from lerobot_muvla.agents import AGENT_NAMES, make_agent
 from lerobot_muvla.agents.explorer import ExplorerAgent
 from lerobot_muvla.constants import (
     ACTION_MOVE_FORWARD,
@@ -57,11 +57,18 @@ def _with_low_barrier(house: House) -> House:
 
 
 def test_registry_and_eval_cli_know_the_agents():
-    from lerobot_muvla.eval.cli import AGENT_CHOICES
+    from lerobot_muvla.agents.registry import agent_class
+    from lerobot_muvla.eval.cli import build_parser
 
     assert isinstance(make_agent("fbe"), ExplorerAgent)
     assert make_agent("l3mvn").name == "l3mvn"
-    assert {"random", "fbe", "l3mvn", "oracle"} <= set(AGENTS) & set(AGENT_CHOICES)
+    for name in AGENT_NAMES:  # every entry points at a class of that name (built lazily: no fitting here)
+        assert agent_class(name).name == name
+    assert {"random", "fbe", "l3mvn", "oracle"} <= set(AGENT_NAMES)
+    agent_flag = next(a for a in build_parser()._actions if a.dest == "agent")
+    assert tuple(agent_flag.choices) == AGENT_NAMES
+    with pytest.raises(ValueError, match="unknown agent 'nope'"):
+        make_agent("nope")
     with pytest.raises(ValueError, match="unknown FBEAgent option 'nope'"):
         make_agent("fbe", nope=1)
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lerobot_muvla.agents import language
-from lerobot_muvla.agents.l3mvn import nearby_categories
+from lerobot_muvla.agents.frontier import nearby_categories
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +88,7 @@ def test_category_distances_match_the_reshape_pooling():
     category by reshape + max gave (odd window sizes included)."""
     import cv2
 
-    from lerobot_muvla.agents.l3mvn import _POOL, category_distances
+    from lerobot_muvla.agents.frontier import _POOL, category_distances
 
     rng = np.random.default_rng(1)
     for h, w in [(37, 53), (40, 44), (5, 9)]:

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from lerobot_muvla.constants import GOAL_CATEGORIES
-from lerobot_muvla.eval.metrics import aggregate
 from lerobot_muvla.sim.episodes import (
     SPLIT_SEED_RANGES,
     load_episodes,
@@ -15,6 +14,7 @@ from lerobot_muvla.sim.episodes import (
     split_of_seed,
     split_seed,
 )
+from lerobot_muvla.sim.metrics import aggregate
 from lerobot_muvla.sim.world import load_world
 from tests.pinned_files import check_pinned_file, run_make_episodes
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from lerobot_muvla.constants import AGENT_HEIGHT, CATEGORIES, GOAL_CATEGORIES
+from lerobot_muvla.eval.split_stats import house_measures
 from lerobot_muvla.sim.episodes import (
     EVAL_SPLITS,
     SPLIT_SEED_RANGES,
@@ -22,7 +23,6 @@ from lerobot_muvla.sim.episodes import (
 from lerobot_muvla.sim.house_checks import check_navigability, label_components, navigable_mask
 from lerobot_muvla.sim.houses import STYLES, generate_house
 from lerobot_muvla.sim.scene import STRUCTURE
-from lerobot_muvla.sim.split_stats import house_measures
 from lerobot_muvla.sim.world import load_world
 from tests.pinned_files import check_pinned_file
 
@@ -228,8 +228,8 @@ def _parse_env_flags(args):
 
 def test_muvla_eval_and_split_stats_on_the_new_split(capsys):
     from lerobot_muvla.eval.cli import main as eval_main
-    from lerobot_muvla.sim.split_stats import main as stats_main
-    from lerobot_muvla.sim.split_stats import split_stats
+    from lerobot_muvla.eval.split_stats import main as stats_main
+    from lerobot_muvla.eval.split_stats import split_stats
 
     assert eval_main(["--agent", "oracle", "--split", SPLIT, "--episodes", "3", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

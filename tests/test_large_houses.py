@@ -159,7 +159,7 @@ def test_pinned_val_large_file_regenerates_bit_identically():
 def test_val_large_is_an_evaluation_split_everywhere(capsys):
     from lerobot_muvla.envs.objectnav_config import ObjectNavEnvConfig
     from lerobot_muvla.eval.cli import main as eval_main
-    from lerobot_muvla.sim.split_stats import main as stats_main
+    from lerobot_muvla.eval.split_stats import main as stats_main
 
     assert SPLIT in EVAL_SPLITS and check_eval_split(SPLIT) == SPLIT
     assert ObjectNavEnvConfig(split=SPLIT).gym_kwargs["split"] == SPLIT

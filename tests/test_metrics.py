@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from lerobot_muvla.eval import metrics
+from lerobot_muvla.sim import metrics
 
 
 def test_success_needs_stop_and_radius():

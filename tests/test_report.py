@@ -13,10 +13,10 @@ import pyarrow.parquet as pq
 import pytest
 from PIL import Image
 
-from lerobot_muvla.eval.metrics import aggregate
 from lerobot_muvla.report import cli, figures, targets
 from lerobot_muvla.report.results import OutTree
 from lerobot_muvla.sim.episodes import load_episodes, pinned_episode_file
+from lerobot_muvla.sim.metrics import aggregate
 
 N = 20
 # name -> (SR, SPL) on val: the rows below realise exactly these means.

@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from lerobot_muvla import reproduce as R
-from lerobot_muvla.train_pipeline import DONE_FILE, checkpoint_of, load_ablations
+from lerobot_muvla.lerobot_train import DONE_FILE, checkpoint_of
+from lerobot_muvla.train_pipeline import load_ablations
 
 POLICIES = R.REPO / "policies"
 

@@ -14,7 +14,8 @@ import pytest
 from safetensors.torch import load_file
 
 from lerobot_muvla.data.fixture import build_fixture
-from lerobot_muvla.train_pipeline import DONE_FILE, load_ablations, main, stage_dir
+from lerobot_muvla.lerobot_train import DONE_FILE
+from lerobot_muvla.train_pipeline import load_ablations, main, stage_dir
 from tests.test_policy_train_eval import SMALL
 
 BIN = Path(sys.executable).parent

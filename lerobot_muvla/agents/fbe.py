@@ -11,11 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from lerobot_muvla.agents.base import register_agent
 from lerobot_muvla.agents.explorer import ExplorerAgent
 
 
-@register_agent("fbe")
 class FBEAgent(ExplorerAgent):
     name = "fbe"
 

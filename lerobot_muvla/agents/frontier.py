@@ -13,6 +13,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from lerobot_muvla.agents import planner
+from lerobot_muvla.constants import CATEGORIES
+
 # 0.5 m of frontier: a doorway seen from the side shows at least this much.
 DEFAULT_MIN_FRONTIER_CELLS = 10
 
@@ -71,3 +74,39 @@ def extract_frontiers(
 ) -> list[Frontier]:
     """Frontier clusters of a map window (explored / obstacle channels, optional traversable mask)."""
     return cluster_frontiers(frontier_mask(explored, obstacle, traversible), min_cells)
+
+
+# ------------------------------------------------------------------ the objects near a frontier
+_POOL = 4  # object distances on 20 cm cells: plenty for a 2 m radius, 16x cheaper
+
+
+def category_distances(category_maps: np.ndarray, frontier_cells: list[np.ndarray]) -> np.ndarray:
+    """(n_frontiers, C) distance in cells from each frontier to the nearest cell of each category
+    (C, h, w maps), on 20 cm cells; inf where a category is not mapped."""
+    c = category_maps.shape[0]
+    # Only the mapped categories are pooled (one strided max pool each): the rest stay inf.
+    present = np.flatnonzero(category_maps.reshape(c, -1).any(axis=1))
+    dists = np.full((len(frontier_cells), c), np.inf)
+    for k in present:
+        pooled = planner.coarse_any(category_maps[k] > 0, _POOL)
+        dt = cv2.distanceTransform((~pooled).view(np.uint8), cv2.DIST_L2, 3)
+        for i, cells in enumerate(frontier_cells):
+            dists[i, k] = float(dt[cells[:, 0] // _POOL, cells[:, 1] // _POOL].min()) * _POOL
+    return dists
+
+
+def near_sets(dists: np.ndarray, radius_cells: float, max_objects: int) -> list[tuple[str, ...]]:
+    """Per row of category_distances, the categories within radius_cells, nearest first."""
+    out = []
+    for row in dists:
+        near = [k for k in np.argsort(row, kind="stable") if row[k] <= radius_cells][:max_objects]
+        out.append(tuple(CATEGORIES[k] for k in near))
+    return out
+
+
+def nearby_categories(
+    category_maps: np.ndarray, frontier_cells: list[np.ndarray], radius_cells: float, max_objects: int
+) -> list[tuple[str, ...]]:
+    """Per frontier, the categories (C, h, w maps) with a cell within radius_cells of one of its
+    cells, nearest first, at most max_objects."""
+    return near_sets(category_distances(category_maps, frontier_cells), radius_cells, max_objects)

@@ -21,19 +21,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
-from lerobot_muvla.agents import planner
-from lerobot_muvla.agents.base import register_agent
 from lerobot_muvla.agents.explorer import ExplorerAgent, ExplorerConfig
+from lerobot_muvla.agents.frontier import nearby_categories
 from lerobot_muvla.agents.language import LanguagePrior
-from lerobot_muvla.constants import CATEGORIES, CELL_SIZE
+from lerobot_muvla.constants import CELL_SIZE
 from lerobot_muvla.mapping.grid import CH_CATEGORY0
 
 PARADIGMS = ("feed_forward", "zero_shot", "frontier_head")
 _SHARED: dict[str, object] = {}
-_POOL = 4  # object distances on 20 cm cells: plenty for a 2 m radius, 16x cheaper
 
 
 @dataclass
@@ -62,39 +59,6 @@ def shared_prior(paradigm: str = "feed_forward"):
     return _SHARED[paradigm]
 
 
-def category_distances(category_maps: np.ndarray, frontier_cells: list[np.ndarray]) -> np.ndarray:
-    """(n_frontiers, C) distance in cells from each frontier to the nearest cell of each category
-    (C, h, w maps), on 20 cm cells; inf where a category is not mapped."""
-    c = category_maps.shape[0]
-    # Only the mapped categories are pooled (one strided max pool each): the rest stay inf.
-    present = np.flatnonzero(category_maps.reshape(c, -1).any(axis=1))
-    dists = np.full((len(frontier_cells), c), np.inf)
-    for k in present:
-        pooled = planner.coarse_any(category_maps[k] > 0, _POOL)
-        dt = cv2.distanceTransform((~pooled).view(np.uint8), cv2.DIST_L2, 3)
-        for i, cells in enumerate(frontier_cells):
-            dists[i, k] = float(dt[cells[:, 0] // _POOL, cells[:, 1] // _POOL].min()) * _POOL
-    return dists
-
-
-def near_sets(dists: np.ndarray, radius_cells: float, max_objects: int) -> list[tuple[str, ...]]:
-    """Per row of category_distances, the categories within radius_cells, nearest first."""
-    out = []
-    for row in dists:
-        near = [k for k in np.argsort(row, kind="stable") if row[k] <= radius_cells][:max_objects]
-        out.append(tuple(CATEGORIES[k] for k in near))
-    return out
-
-
-def nearby_categories(
-    category_maps: np.ndarray, frontier_cells: list[np.ndarray], radius_cells: float, max_objects: int
-) -> list[tuple[str, ...]]:
-    """Per frontier, the categories (C, h, w maps) with a cell within radius_cells of one of its
-    cells, nearest first, at most max_objects."""
-    return near_sets(category_distances(category_maps, frontier_cells), radius_cells, max_objects)
-
-
-@register_agent("l3mvn")
 class L3MVNAgent(ExplorerAgent):
     name = "l3mvn"
 
@@ -126,7 +90,6 @@ class L3MVNAgent(ExplorerAgent):
         return -distances_m + cfg.semantic_weight_m * np.clip(rel, -cfg.relevance_clip, cfg.relevance_clip)
 
 
-@register_agent("l3mvn_zs")
 class L3MVNZeroShotAgent(L3MVNAgent):
     """The zero-shot paradigm (cosine similarity only, nothing fit), for comparison."""
 
@@ -136,7 +99,6 @@ class L3MVNZeroShotAgent(L3MVNAgent):
         super().__init__(seed=seed, config=config or L3MVNConfig(paradigm="zero_shot"), prior=prior, **kw)
 
 
-@register_agent("l3mvn_fh")
 class L3MVNFrontierHeadAgent(L3MVNAgent):
     """The frontier-head paradigm: the prior fitted on goal distances at real frontiers of train
     houses (docs/agents.md); about 2 minutes of fitting once per process."""

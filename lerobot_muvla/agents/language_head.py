@@ -129,7 +129,7 @@ def frontier_samples(
     import math
 
     from lerobot_muvla.agents.fbe import FBEAgent
-    from lerobot_muvla.agents.l3mvn import category_distances, near_sets
+    from lerobot_muvla.agents.frontier import category_distances, near_sets
     from lerobot_muvla.constants import CATEGORY_INDEX, CELL_SIZE
     from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
     from lerobot_muvla.mapping.grid import CH_CATEGORY0

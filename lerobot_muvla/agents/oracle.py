@@ -9,12 +9,10 @@ reach ~100 % success.
 
 from __future__ import annotations
 
-from lerobot_muvla.agents.base import register_agent
 from lerobot_muvla.constants import ACTION_STOP, SUCCESS_DISTANCE
 from lerobot_muvla.sim.lattice_planner import plan_actions
 
 
-@register_agent("oracle")
 class OracleAgent:
     name = "oracle"
 

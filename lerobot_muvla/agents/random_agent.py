@@ -10,11 +10,9 @@ import zlib
 
 import numpy as np
 
-from lerobot_muvla.agents.base import register_agent
 from lerobot_muvla.constants import NUM_ACTIONS
 
 
-@register_agent("random")
 class RandomAgent:
     name = "random"
 

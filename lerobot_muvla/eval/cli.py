@@ -12,16 +12,15 @@ import json
 import sys
 from pathlib import Path
 
-from lerobot_muvla.eval.metrics import aggregate
+from lerobot_muvla.agents.registry import AGENT_NAMES
 from lerobot_muvla.sim.episodes import EVAL_SPLITS, load_episodes, pinned_episode_file
-
-AGENT_CHOICES = ("oracle", "random", "fbe", "l3mvn", "l3mvn_zs", "l3mvn_fh")
+from lerobot_muvla.sim.metrics import aggregate
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="muvla-eval", description=__doc__.splitlines()[0])
     who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--agent", choices=AGENT_CHOICES, help="which non-learned agent to evaluate")
+    who.add_argument("--agent", choices=AGENT_NAMES, help="which non-learned agent to evaluate")
     who.add_argument(
         "--checkpoint",
         default=None,

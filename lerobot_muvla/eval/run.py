@@ -16,8 +16,8 @@ from tqdm import tqdm
 
 from lerobot_muvla.atomic_write import write_text_atomic
 from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
-from lerobot_muvla.eval.metrics import aggregate
 from lerobot_muvla.sim.episodes import Episode
+from lerobot_muvla.sim.metrics import aggregate
 
 
 def run_episode(env: ObjectNavEnv, agent, episode_index: int) -> dict:

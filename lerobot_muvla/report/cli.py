@@ -16,14 +16,15 @@ from pathlib import Path
 
 from lerobot_muvla.atomic_write import write_text_atomic
 from lerobot_muvla.report import figures, plots, tables, targets
-from lerobot_muvla.report.results import SPLITS, OutTree
+from lerobot_muvla.report.results import OutTree
+from lerobot_muvla.sim.episodes import EVAL_SPLITS
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 def _agent_names(tree: OutTree) -> list[tuple[str, str]]:
     names = list(tables.TABLE1_AGENTS)
-    for split in SPLITS:
+    for split in EVAL_SPLITS:
         names += [n for n in tree.eval_names(split) if n in tables.AGENT_LABELS and n not in names]
     return [(tables.AGENT_LABELS[n].replace(" (privileged)", ""), n) for n in names] + [
         ("MUVLA", "muvla_full")
@@ -39,7 +40,7 @@ def draw_figures(tree: OutTree, images: Path, replay: bool = True, episode_id: s
     """{figure: (png path or None, caption or why it is absent)}."""
     out: dict[str, tuple[Path | None, str]] = {}
     names = _agent_names(tree)
-    for split in SPLITS:
+    for split in EVAL_SPLITS:
         out[f"bars_{split}"] = _saved(figures.bars(tree, split, names), images / f"bars_{split}.png",
                                       f"SR and SPL per agent on {split}", f"no evaluation on {split}")  # fmt: skip
         out[f"success_vs_distance_{split}"] = _saved(
@@ -147,10 +148,12 @@ def render(
         "episodes and its standard error say whether it is beyond noise).",
         "",
     ]
-    verdicts = [targets.beats_demonstrators(tree, s) for s in SPLITS] + [targets.stage_ordering(tree, "val")]
+    verdicts = [targets.beats_demonstrators(tree, s) for s in EVAL_SPLITS] + [
+        targets.stage_ordering(tree, "val")
+    ]
     verdicts += [
         targets.beats_demonstrators(tree, s, "muvla_navigator", "the MUVLA navigator", "traj_navigator")
-        for s in SPLITS
+        for s in EVAL_SPLITS
     ]
     for v in verdicts:
         lines += [f"- **{v.claim}: {v.answer}**", *[f"  - {line}" for line in v.lines]]

@@ -28,7 +28,7 @@ def _load(spec: str):
         label, folders = Path(spec).name, spec
     from dataclasses import replace
 
-    from lerobot_muvla.eval.metrics import aggregate
+    from lerobot_muvla.sim.metrics import aggregate
 
     shards = []
     for folder in folders.split("+"):
@@ -48,8 +48,8 @@ def _load(spec: str):
 
 def _interrupted(folder: Path, label: str):
     """An interrupted muvla-eval's finished episodes (episodes.jsonl.partial), or None."""
-    from lerobot_muvla.eval.metrics import aggregate
     from lerobot_muvla.report.results import EvalResult
+    from lerobot_muvla.sim.metrics import aggregate
 
     partial = folder / "episodes.jsonl.partial"
     if not partial.is_file():

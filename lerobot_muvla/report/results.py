@@ -13,8 +13,8 @@ import shlex
 from dataclasses import dataclass
 from pathlib import Path
 
-SPLITS = ("val", "val_open_plan", "val_large")
-METRICS = ("success", "spl", "soft_spl", "distance_to_goal")
+from lerobot_muvla.sim.metrics import METRIC_KEYS as METRICS
+
 COMMAND_FILE = "command.txt"
 REPO = Path(__file__).resolve().parents[2]
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 
-from lerobot_muvla.report.results import SPLITS, OutTree, finite
+from lerobot_muvla.report.results import OutTree, finite
+from lerobot_muvla.sim.episodes import EVAL_SPLITS
 
 AGENT_LABELS = {"random": "random", "fbe": "FBE", "l3mvn": "L3MVN-style", "l3mvn_zs": "L3MVN-style (zero-shot)",
                 "oracle": "oracle (privileged)"}  # fmt: skip
@@ -64,14 +65,14 @@ def metric_table(tree: OutTree, split: str, rows: Sequence[tuple[str, str]]) -> 
 
 def table1(tree: OutTree) -> str:
     names = list(TABLE1_AGENTS)
-    for split in SPLITS:  # agents evaluated beyond the four (e.g. l3mvn_zs) get rows too
+    for split in EVAL_SPLITS:  # agents evaluated beyond the four (e.g. l3mvn_zs) get rows too
         names += [n for n in tree.eval_names(split) if n in AGENT_LABELS and n not in names]
     rows = [(AGENT_LABELS[n], n) for n in names] + [
         ("MUVLA 1 + 2 + 3", "muvla_full"),
         ("MUVLA navigator (BC + DAgger)", "muvla_navigator"),
     ]
     out = []
-    for split in SPLITS:
+    for split in EVAL_SPLITS:
         what = {
             "val": "the default house distribution",
             "val_open_plan": "open-plan houses, zero-shot: MUVLA is trained on default-style train houses only",
@@ -88,7 +89,7 @@ def ablation_table(tree: OutTree, entries, descriptions: dict[str, str]) -> tupl
     out, scale = [], []
     rows = [(label, f"muvla_{name}") for name, label in entries]
     own = [name for name, label in entries if "(reference)" not in label]
-    for split in SPLITS:
+    for split in EVAL_SPLITS:
         table, commands, _ = metric_table(tree, split, rows)
         n = [r.n for name in own if (r := tree.eval(split, f"muvla_{name}")) is not None]
         sizes = sorted(set(n))

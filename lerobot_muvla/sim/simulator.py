@@ -26,7 +26,7 @@ from lerobot_muvla.constants import (
     SUCCESS_DISTANCE,
     TURN_ANGLE_DEG,
 )
-from lerobot_muvla.eval import metrics
+from lerobot_muvla.sim import metrics
 from lerobot_muvla.sim.episodes import Episode
 from lerobot_muvla.sim.world import World, load_world
 

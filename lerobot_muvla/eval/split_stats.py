@@ -1,8 +1,8 @@
 """Per-split statistics: do two house distributions really differ where navigation cares?
 
-    python -m lerobot_muvla.sim.split_stats                          # table over every evaluation split
-    python -m lerobot_muvla.sim.split_stats --json                   # the same as one JSON object
-    python -m lerobot_muvla.sim.split_stats --agents oracle fbe      # plus the agents' SR / SPL (minutes)
+    python -m lerobot_muvla.eval.split_stats                          # table over every evaluation split
+    python -m lerobot_muvla.eval.split_stats --json                   # the same as one JSON object
+    python -m lerobot_muvla.eval.split_stats --agents oracle fbe      # plus the agents' SR / SPL (minutes)
 
 Houses are those of a split's pinned episodes. A zero-shot split is only a transfer test if its
 houses differ from the training ones in size, layout and clutter, and if that makes the task
@@ -142,8 +142,8 @@ def split_stats(
     )
     if agents:
         from lerobot_muvla.agents import make_agent
-        from lerobot_muvla.eval.metrics import aggregate
         from lerobot_muvla.eval.run import evaluate
+        from lerobot_muvla.sim.metrics import aggregate
 
         for name in agents:
             summary = aggregate(evaluate(make_agent(name, seed=0), episodes, progress=progress))
@@ -187,7 +187,7 @@ def format_table(rows: list[SplitStats]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m lerobot_muvla.sim.split_stats", description=__doc__.splitlines()[0]
+        prog="python -m lerobot_muvla.eval.split_stats", description=__doc__.splitlines()[0]
     )
     p.add_argument("--splits", nargs="+", default=list(EVAL_SPLITS), help=f"default: {' '.join(EVAL_SPLITS)}")
     p.add_argument("--agents", nargs="*", default=[], help="also evaluate these agents (e.g. oracle fbe)")
@@ -195,11 +195,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print only the JSON object on stdout")
     args = p.parse_args(argv)
     if args.agents:
-        from lerobot_muvla.agents import AGENTS
+        from lerobot_muvla.agents import AGENT_NAMES
 
-        unknown = [a for a in args.agents if a not in AGENTS]
+        unknown = [a for a in args.agents if a not in AGENT_NAMES]
         if unknown:
-            p.error(f"unknown agent(s) {unknown}; known: {sorted(AGENTS)}")
+            p.error(f"unknown agent(s) {unknown}; known: {sorted(AGENT_NAMES)}")
     rows = []
     for split in args.splits:
         try:
