@@ -32,7 +32,7 @@ def no_episode_may_run(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("an episode ran before the error was reported")
 
-    monkeypatch.setattr(run, "run_episode", refuse)
+    monkeypatch.setattr(run, "play_episode", refuse)
 
 
 # -- 1. episode files ------------------------------------------------------------------------
@@ -204,7 +204,7 @@ def test_rows_are_written_as_episodes_end_and_an_interruption_keeps_them(tmp_pat
     assert eval_main(["--agent", "oracle", "--episodes", "1", "--json", "--out", str(out)]) == 0
     before = {name: (out / name).read_text() for name in ("episodes.jsonl", "summary.json")}
     capsys.readouterr()
-    real, seen = run.run_episode, []
+    real, seen = run.play_episode, []
 
     def interrupted_third(env, agent, i):
         seen.append(len((out / run.RowLog.PARTIAL).read_text().splitlines()))
@@ -212,7 +212,7 @@ def test_rows_are_written_as_episodes_end_and_an_interruption_keeps_them(tmp_pat
             raise KeyboardInterrupt
         return real(env, agent, i)
 
-    monkeypatch.setattr(run, "run_episode", interrupted_third)
+    monkeypatch.setattr(run, "play_episode", interrupted_third)
     assert eval_main(["--agent", "oracle", "--episodes", "4", "--json", "--out", str(out)]) == 130
     assert seen == [0, 1, 2]  # each row was on disk before the next episode began
     err = capsys.readouterr().err
@@ -221,7 +221,7 @@ def test_rows_are_written_as_episodes_end_and_an_interruption_keeps_them(tmp_pat
     assert [r["episode_id"] for r in kept] == ["val_100000_0", "val_100000_1"]
     # The earlier run's results are whole until a new run finishes.
     assert {name: (out / name).read_text() for name in before} == before
-    monkeypatch.setattr(run, "run_episode", real)
+    monkeypatch.setattr(run, "play_episode", real)
     assert eval_main(["--agent", "oracle", "--episodes", "2", "--json", "--out", str(out)]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     rows = (out / "episodes.jsonl").read_text().splitlines()

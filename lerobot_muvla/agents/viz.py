@@ -55,14 +55,13 @@ def play_and_draw(
 ) -> tuple[list[np.ndarray], list[dict]]:
     """Play one episode with each agent; their end-of-episode map images and result rows."""
     from lerobot_muvla.agents import make_agent
-    from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
-    from lerobot_muvla.eval.run import run_episode
+    from lerobot_muvla.envs.objectnav_env import ObjectNavEnv, play_episode
 
     env = ObjectNavEnv(episodes=[episode], width=width, height=height, render_mode=None)
     images, rows = [], []
     for name in agent_names:
         agent = make_agent(name)
-        rows.append(run_episode(env, agent, 0))
+        rows.append(play_episode(env, agent, 0))
         images.append(agent_map_image(agent))
     return images, rows
 

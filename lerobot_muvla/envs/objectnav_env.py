@@ -191,3 +191,16 @@ class ObjectNavEnv(gym.Env):
             "num_steps": self.sim.num_steps,
             "collided": self.sim.collided,
         }
+
+
+def play_episode(env: ObjectNavEnv, agent, episode_index: int) -> dict:
+    """Play one episode with an agent (reset(sim), act(obs)) to its end, STOP or the step limit, and
+    return the simulator's result row: the one loop every evaluation and figure plays episodes by."""
+    obs, info = env.reset(options={"episode_index": episode_index})
+    agent.reset(env.sim)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, _, terminated, truncated, info = env.step(agent.act(obs))
+    row = env.sim.episode_row()
+    row["agent"] = getattr(agent, "name", type(agent).__name__)
+    return row

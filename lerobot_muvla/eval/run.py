@@ -15,21 +15,9 @@ from pathlib import Path
 from tqdm import tqdm
 
 from lerobot_muvla.atomic_write import write_text_atomic
-from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
+from lerobot_muvla.envs.objectnav_env import ObjectNavEnv, play_episode
 from lerobot_muvla.sim.episodes import Episode
 from lerobot_muvla.sim.metrics import aggregate
-
-
-def run_episode(env: ObjectNavEnv, agent, episode_index: int) -> dict:
-    """Play one episode to its end (STOP or the step limit) and return its result row."""
-    obs, info = env.reset(options={"episode_index": episode_index})
-    agent.reset(env.sim)
-    terminated = truncated = False
-    while not (terminated or truncated):
-        obs, _, terminated, truncated, info = env.step(agent.act(obs))
-    row = env.sim.episode_row()
-    row["agent"] = getattr(agent, "name", type(agent).__name__)
-    return row
 
 
 def evaluate(
@@ -47,7 +35,7 @@ def evaluate(
         range(len(episodes)), desc=f"eval {getattr(agent, 'name', 'agent')}", unit="ep", disable=not progress
     )
     for i in bar:
-        rows.append(run_episode(env, agent, i))
+        rows.append(play_episode(env, agent, i))
         if on_row is not None:
             on_row(rows[-1])
         summary = aggregate(rows)

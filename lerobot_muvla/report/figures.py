@@ -100,12 +100,11 @@ def muvla_checkpoint(tree: OutTree, repo: Path, ablation: str = "full") -> Path 
 
 def replay(episode, agent) -> tuple[np.ndarray, dict]:
     """Play one episode with an agent; its top-down picture with the path, and its result row."""
-    from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
-    from lerobot_muvla.eval.run import run_episode
+    from lerobot_muvla.envs.objectnav_env import ObjectNavEnv, play_episode
     from lerobot_muvla.sim.topdown import draw_topdown
 
     env = ObjectNavEnv(episodes=[episode], render_mode=None)
-    row = run_episode(env, agent, 0)
+    row = play_episode(env, agent, 0)
     path = [(x, y) for x, y, _ in env.sim.trajectory]
     return draw_topdown(env.sim.world.house, path=path, goal_category=episode.goal, pixels_per_m=28), row
 
