@@ -17,21 +17,18 @@ from draccus.utils import DecodingError
 from lerobot.configs import FeatureType, NormalizationMode, PolicyFeature, PreTrainedConfig
 from lerobot.optim import AdamWConfig, CosineDecayWithWarmupSchedulerConfig
 
-STAGES = ("map_understanding", "behavior_cloning", "reward_amplification")
-REWARD_WEIGHTINGS = ("softplus", "none", "exp")
-REWARD_TYPES = ("progress4", "instant", "turning")
+from lerobot_muvla.constants import STAGES
+from lerobot_muvla.data import features as F
+from lerobot_muvla.data.rewards import REWARD_TYPES
 
-RGB_KEY = "observation.images.rgb"
-MAP_KEY = "observation.images.map"
-STATE_KEY = "observation.state"
-DEPTH_KEY = "observation.depth"
-SEMANTIC_KEY = "observation.semantic"
-DESCRIPTION_IDS_KEY = "observation.text.description_ids"
-COT_IDS_KEY = "observation.text.cot_ids"
-REWARD_KEY = "next.reward"
+REWARD_WEIGHTINGS = ("softplus", "none", "exp")
+
+# The dataset features the policy reads (one home: data/features.py).
+RGB_KEY, MAP_KEY, STATE_KEY, DEPTH_KEY, SEMANTIC_KEY = F.RGB, F.MAP, F.STATE, F.DEPTH, F.SEMANTIC
+DESCRIPTION_IDS_KEY, COT_IDS_KEY, REWARD_KEY = F.DESCRIPTION_IDS, F.COT_IDS, F.REWARD
 # Stage 2: True on a stop clip's first frames, which are there only as the history of the next ones
 # (their own samples have padded history, like an episode start): no action loss on them.
-HISTORY_ONLY_KEY = "augment.history_only"
+HISTORY_ONLY_KEY = F.HISTORY_ONLY
 
 
 class MUVLAConfigError(DecodingError):

@@ -53,6 +53,18 @@ VIEW_POINT_RADIUS = 1.0
 # Grids: navigation and semantic map share the 5 cm cell.
 CELL_SIZE = 0.05
 
+# The observation keys a policy sees (LeRobot's names): the env's features_map maps its outputs to
+# them, and the stage datasets store the images and the state under them.
+OBS_RGB = "observation.images.rgb"
+OBS_MAP = "observation.images.map"
+OBS_STATE = "observation.state"
+OBS_DEPTH = "observation.depth"
+OBS_SEMANTIC = "observation.semantic"
+
+# The paper's three training stages in order: stage N is STAGES[N - 1] (datasets: stage1..stage3).
+STAGES: tuple[str, ...] = ("map_understanding", "behavior_cloning", "reward_amplification")
+STAGE_NUMBERS: dict[str, int] = {name: i + 1 for i, name in enumerate(STAGES)}
+
 
 def task_description(goal: str) -> str:
     """The instruction for a goal category, e.g. "Find a chair." (underscores become spaces)."""

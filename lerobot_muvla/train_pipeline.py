@@ -20,6 +20,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lerobot_muvla.constants import STAGE_NUMBERS
 from lerobot_muvla.lerobot_train import (
     DEFAULT_RECIPES,
     DONE_FILE,
@@ -31,7 +32,7 @@ from lerobot_muvla.lerobot_train import (
     split_extra,
 )
 
-STAGE_NAMES = {1: "map_understanding", 2: "behavior_cloning", 3: "reward_amplification"}
+STAGE_NAMES = {number: name for name, number in STAGE_NUMBERS.items()}  # 1 -> "map_understanding"
 ABLATIONS_FILE = "ablations.json"
 
 

@@ -21,6 +21,9 @@ import time
 
 import numpy as np
 
+from lerobot_muvla.constants import OBS_MAP, OBS_RGB
+from lerobot_muvla.data.features import DESCRIPTION_IDS
+
 DESCRIPTION_TOKENS = 164  # a typical D_t (docs/model.md)
 
 
@@ -58,12 +61,12 @@ def _train_batch(cfg, b: int):
         return_tensors="pt",
     )
     return {
-        "observation.images.rgb": torch.rand(b, 4, 3, s, s),
-        "observation.images.rgb_is_pad": torch.zeros(b, 4, dtype=torch.bool),
-        "observation.images.map": torch.rand(b, 4, 3, m, m),
+        OBS_RGB: torch.rand(b, 4, 3, s, s),
+        f"{OBS_RGB}_is_pad": torch.zeros(b, 4, dtype=torch.bool),
+        OBS_MAP: torch.rand(b, 4, 3, m, m),
         "observation.language.tokens": ins.input_ids,
         "observation.language.attention_mask": ins.attention_mask.bool(),
-        "observation.text.description_ids": torch.randint(5, 600, (b, 4, DESCRIPTION_TOKENS)),
+        DESCRIPTION_IDS: torch.randint(5, 600, (b, 4, DESCRIPTION_TOKENS)),
         "action": torch.randint(0, 4, (b, 4)).float(),
         "action_is_pad": torch.zeros(b, 4, dtype=torch.bool),
     }

@@ -23,9 +23,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from lerobot_muvla.constants import STAGES
 from lerobot_muvla.data.window_reader import SWITCH
 
-STAGE_NAMES = ("map_understanding", "behavior_cloning", "reward_amplification")
 LOG_FIELDS = ("updt_s", "data_s")
 READERS = ("window", "plain")
 
@@ -174,8 +174,8 @@ def run_train_benchmark(
     runs lerobot-train with LeRobot's own dataset reader (MUVLA_WINDOW_READER=0)."""
     if reader not in READERS:
         raise ValueError(f"--reader {reader!r}: expected one of {', '.join(READERS)}")
-    if stage not in STAGE_NAMES:
-        raise ValueError(f"--stage {stage!r}: expected one of {', '.join(STAGE_NAMES)}")
+    if stage not in STAGES:
+        raise ValueError(f"--stage {stage!r}: expected one of {', '.join(STAGES)}")
     short, long = steps
     if not 0 < short < long:
         raise ValueError(f"--steps SHORT LONG needs 0 < SHORT < LONG, got {short} {long}")

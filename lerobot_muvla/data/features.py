@@ -10,11 +10,12 @@ parquet viewer and the dataset card). See docs/datasets.md.
 
 from __future__ import annotations
 
+from lerobot_muvla.constants import OBS_DEPTH, OBS_MAP, OBS_RGB, OBS_SEMANTIC, OBS_STATE, STAGE_NUMBERS
+from lerobot_muvla.data.rewards import REWARD_TYPES
+
 FPS = 10  # the simulator has no clock; 10 Hz like the objectnav EnvConfig, so delta_timestamps = k / 10
 
-RGB = "observation.images.rgb"
-MAP = "observation.images.map"
-STATE = "observation.state"
+RGB, MAP, STATE, DEPTH, SEMANTIC = OBS_RGB, OBS_MAP, OBS_STATE, OBS_DEPTH, OBS_SEMANTIC
 ACTION = "action"
 TASK = "task"
 DONE = "next.done"
@@ -30,11 +31,7 @@ FACTS_TEXT = "text.facts"  # MapFacts as JSON: the ground truth the text was gen
 
 # Reward variants kept side by side in stage 3 (top level: visible, not forwarded); next.reward holds
 # the one selected at build time.
-REWARD_COLUMNS = {
-    "progress4": "reward.progress4",
-    "instant": "reward.instant",
-    "turning": "reward.turning",
-}
+REWARD_COLUMNS = {kind: f"reward.{kind}" for kind in REWARD_TYPES}
 HISTORY_ONLY = "augment.history_only"  # stage 2, bool: a stop clip's frame kept only as history
 RTG = "reward.rtg"  # reference RTG of next.reward (K and gamma in meta/info.json "muvla")
 
@@ -58,7 +55,7 @@ EPISODE_COLUMNS = (
     "muvla/source_episode",
 )
 
-STAGES = ("stage1", "stage2", "stage3")
+STAGES = tuple(f"stage{n}" for n in STAGE_NUMBERS.values())  # the stage datasets' folders
 
 
 def image_feature(size: int) -> dict:

@@ -6,9 +6,9 @@ from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_STATE
 
-from lerobot_muvla.constants import MAX_EPISODE_STEPS
+from lerobot_muvla.constants import MAX_EPISODE_STEPS, OBS_DEPTH, OBS_RGB, OBS_SEMANTIC
 from lerobot_muvla.envs import GYM_ID, GYM_TASK
 from lerobot_muvla.sim.episodes import check_eval_split
 
@@ -40,9 +40,9 @@ class ObjectNavEnvConfig(EnvConfig):
         default_factory=lambda: {
             ACTION: ACTION,
             "agent_pos": OBS_STATE,
-            "pixels/rgb": f"{OBS_IMAGES}.rgb",
-            "depth": "observation.depth",
-            "semantic": "observation.semantic",
+            "pixels/rgb": OBS_RGB,
+            "depth": OBS_DEPTH,
+            "semantic": OBS_SEMANTIC,
         }
     )
 

@@ -12,7 +12,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-STAGE_NUMBER = {"map_understanding": 1, "behavior_cloning": 2, "reward_amplification": 3}
+from lerobot_muvla.constants import STAGE_NUMBERS
+
 STAGE_TEXT = {
     "map_understanding": "stage 1, map understanding: map description D_t and chain of thought from the map",
     "behavior_cloning": "stage 2, behaviour cloning: the next 4 actions (cross-entropy), D_t as auxiliary text",
@@ -157,7 +158,7 @@ def muvla_model_card(
     n_params = sum(p.numel() for p in policy.parameters())
     n_train = sum(p.numel() for p in policy.parameters() if p.requires_grad)
     lines = [
-        f"# MUVLA, stage {STAGE_NUMBER.get(stage, '?')} ({stage}), for ObjectNav",
+        f"# MUVLA, stage {STAGE_NUMBERS.get(stage, '?')} ({stage}), for ObjectNav",
         "",
         'MUVLA ("Learning to Explore Object Navigation via Map Understanding") is a map-understanding '
         "vision-language-action policy: it reads the RGB history, an egocentric semantic map and the "

@@ -6,7 +6,6 @@ The LeRobot policy (configuration_muvla / modeling_muvla) wraps MUVLANetwork; se
 from lerobot_muvla.model.losses import bc_loss, expectile_loss, reward_weights, rtg_from_rewards
 from lerobot_muvla.model.network import (
     PARTS,
-    STAGES,
     TRAINABLE_PARTS,
     EncodedFrames,
     EncodedMap,
@@ -23,7 +22,6 @@ __all__ = [
     "MUVLANetwork",
     "MUVLANetworkConfig",
     "PARTS",
-    "STAGES",
     "TRAINABLE_PARTS",
     "bc_loss",
     "build_obs_encoder",

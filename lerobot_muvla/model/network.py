@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from lerobot_muvla.constants import ACTION_MOVE_FORWARD, ACTION_STOP, NUM_ACTIONS
+from lerobot_muvla.constants import ACTION_MOVE_FORWARD, ACTION_STOP, NUM_ACTIONS, STAGES
 from lerobot_muvla.model.backbone import build_llm, decoder_forward, embed_tokens, llm_hidden_size, lm_logits
 from lerobot_muvla.model.fusion import MapObservationFusion
 from lerobot_muvla.model.heads import ActionHead, RewardHead
@@ -40,7 +40,6 @@ PARTS: tuple[str, ...] = (
     "action_head",
     "reward_head",
 )
-STAGES: tuple[str, ...] = ("map_understanding", "behavior_cloning", "reward_amplification")
 # What trains in each stage (paper); everything else is frozen. E_obs never trains.
 TRAINABLE_PARTS: dict[str, tuple[str, ...]] = {
     "map_understanding": ("map_encoder", "projector", "llm"),

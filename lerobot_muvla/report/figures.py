@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from lerobot_muvla.constants import OBS_MAP
 from lerobot_muvla.report import plots
 from lerobot_muvla.report.results import EvalResult, OutTree, command_arg
 
 # Geodesic start-distance bins (m); the pinned episodes lie in 1..30 m (median ~5).
 DISTANCE_EDGES = (0.0, 2.0, 4.0, 6.0, 8.0, 11.0, 15.0, 30.0)
-MAP_KEY = "observation.images.map"
 
 
 def bars(tree: OutTree, split: str, names: Sequence[tuple[str, str]]) -> Image.Image | None:
@@ -135,12 +135,12 @@ def map_sequence(stage2: Path, n: int = 8) -> tuple[Image.Image, dict] | None:
     episodes = np.asarray(index.column("episode_index"))
     ids, lengths = np.unique(episodes, return_counts=True)
     episode = int(ids[np.argmax(lengths)])
-    table = pq.read_table(files[0], columns=["frame_index", MAP_KEY, "task_index"],
+    table = pq.read_table(files[0], columns=["frame_index", OBS_MAP, "task_index"],
                           filters=[("episode_index", "=", episode)])  # fmt: skip
     frames = np.asarray(table.column("frame_index"))
     order = np.argsort(frames)
     picks = order[np.unique(np.linspace(0, len(order) - 1, min(n, len(order))).round().astype(int))]
-    cells = table.column(MAP_KEY).to_pylist()
+    cells = table.column(OBS_MAP).to_pylist()
     images = [Image.open(io.BytesIO(cells[i]["bytes"])).convert("RGB") for i in picks]
     scale = max(1, 256 // max(images[0].width, 1))
     images = [im.resize((im.width * scale, im.height * scale), Image.NEAREST) for im in images]
