@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +66,8 @@ def write_eval(out: Path, split: str, name: str, sr: float, spl: float) -> dict:
     (folder / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (folder / "summary.json").write_text(json.dumps(summary))
     (folder / "command.txt").write_text(
-        f"muvla-eval --agent {name} --split {split} --episodes {N} --seed 0\n"
+        f"{sys.executable} -m lerobot_muvla.eval.cli --agent {name} --split {split} --episodes {N} "
+        f"--seed 0 --out {folder.resolve()}\n"
     )
     return summary
 
@@ -136,7 +138,31 @@ def test_table1_values_from_the_summaries(report):
     # the open-plan table: FBE has a result, MUVLA does not
     assert _row(text, "FBE", "**val_open_plan**").startswith("| FBE | 0.500 | 0.250 |")
     assert _row(text, "MUVLA 1 + 2 + 3", "**val_open_plan**") == "| MUVLA 1 + 2 + 3 | not run |  |  |  |  |"
-    assert "- FBE: `muvla-eval --agent fbe --split val --episodes 20 --seed 0`" in text
+    assert (
+        "- FBE: `python -m lerobot_muvla.eval.cli --agent fbe --split val --episodes 20 --seed 0 --out OUT/eval/val/fbe`"
+        in text
+    )
+
+
+def test_commands_name_paths_relative_to_out_or_the_repository(report):
+    out, text, _ = report
+    assert str(out) not in text and sys.executable not in text
+    assert "python -m lerobot_muvla.eval.cli --agent fbe --split val" in text
+    assert "--seed 0 --out OUT/eval/val/fbe" in text
+
+
+def test_portable_command_rewrites_each_kind_of_path(tmp_path):
+    from lerobot_muvla.report.results import REPO, portable_command
+
+    out = tmp_path / "out"
+    command = (
+        f"{REPO}/.venv/bin/muvla-eval --checkpoint {out}/runs/a/stage2_x --data={REPO}/data/stages "
+        f"--episode-file /elsewhere/eps.json.gz --mix 'fbe=0.5 x' {out}"
+    )
+    assert portable_command(command, out, REPO) == (
+        "muvla-eval --checkpoint OUT/runs/a/stage2_x --data=data/stages "
+        "--episode-file /elsewhere/eps.json.gz --mix 'fbe=0.5 x' OUT"
+    )
 
 
 def test_missing_rows_read_not_run(report):
@@ -167,7 +193,9 @@ def test_map_table_with_no_map_priors_and_intervals(tmp_path):
     doc = {
         "n_frames": 50,
         "conditions": {**MAP, "prior_matched": prior},
-        "difference": {"map - prior_matched": {"fact_f1_difference": -0.0293, "ci95_low": -0.08, "ci95_high": 0.02}},
+        "difference": {
+            "map - prior_matched": {"fact_f1_difference": -0.0293, "ci95_low": -0.08, "ci95_high": 0.02}
+        },
     }
     (tmp_path / "map_understanding").mkdir()
     (tmp_path / "map_understanding" / "full.json").write_text(json.dumps(doc))
@@ -195,7 +223,9 @@ def test_target_verdicts_are_computed(report, tmp_path):
     make_tree(copy)
     write_eval(copy, "val", "muvla_only_stage3", 0.2, 0.1)
     v = targets.stage_ordering(OutTree(copy), "val")
-    assert v.answer == "yes" and v.lines[-1].endswith("differences are within 2 SE: those hold on the means only")
+    assert v.answer == "yes" and v.lines[-1].endswith(
+        "differences are within 2 SE: those hold on the means only"
+    )
     write_eval(copy, "val", "muvla_only_stage3", 0.45, 0.1)
     v = targets.stage_ordering(OutTree(copy), "val")
     assert v.answer == "no"
@@ -251,7 +281,10 @@ def test_notes_are_linked_by_section_and_every_link_resolves(tmp_path):
     assert rc == 0
     text = results.read_text()
     assert text.index("## Wall time") < text.index("## Notes by hand")
-    assert "- [Run X, by hand (2026-12-12, session 5)](run_history.md#run-x-by-hand-2026-12-12-session-5)" in text
+    assert (
+        "- [Run X, by hand (2026-12-12, session 5)](run_history.md#run-x-by-hand-2026-12-12-session-5)"
+        in text
+    )
     assert "A run outside OUT." not in text
     links = [line.split("](", 1)[1].rstrip(")") for line in text.splitlines() if line.startswith("![")]
     assert links and all((results.parent / link).is_file() for link in links)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import shlex
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +29,41 @@ def read_json(path: Path):
 
 def read_command(path: Path) -> str | None:
     return path.read_text().strip() if path.is_file() else None
+
+
+def portable_path(word: str, out: Path, repo: Path) -> str:
+    """A path as a fresh clone would write it: under the output folder as OUT/..., a program of the
+    environment by its name, under the repository relative to it. Relative paths are relative to
+    the repository, where the pipeline runs its commands."""
+    out = out.resolve()
+    path = Path(word) if Path(word).is_absolute() else (repo / word).resolve()
+    if path.is_relative_to(out) and (Path(word).is_absolute() or "/" in word):
+        rest = path.relative_to(out).as_posix()
+        return "OUT" if rest == "." else f"OUT/{rest}"
+    if not Path(word).is_absolute():
+        return word
+    if path.parent == Path(sys.executable).parent or path.parent.name == "bin":
+        return "python" if path.name.startswith("python") else path.name  # .venv/bin/lerobot-train
+    if path.is_relative_to(repo.resolve()):
+        return path.relative_to(repo.resolve()).as_posix() or "."
+    return word
+
+
+def portable_command(command: str, out: Path, repo: Path) -> str:
+    """A recorded command line with its machine's paths rewritten by portable_path (also in
+    --flag=/path words), so that the report quotes commands a fresh clone can run."""
+    words = []
+    for word in shlex.split(command):
+        flag, eq, value = word.partition("=")
+        if eq and flag.startswith("--"):
+            words.append(f"{flag}={portable_path(value, out, repo)}")
+        else:
+            words.append(portable_path(word, out, repo))
+    return " ".join(_quote(w) for w in words)
+
+
+def _quote(word: str) -> str:
+    return word if word and all(c.isalnum() or c in "-_./=:,+@%" for c in word) else shlex.quote(word)
 
 
 def command_arg(command: str | None, flag: str) -> str | None:
@@ -99,6 +135,10 @@ class OutTree:
                 f"{self.out} is not a folder (run python -m lerobot_muvla.reproduce first)"
             )
         self._evals: dict[tuple[str, str], EvalResult | None] = {}
+
+    def portable(self, command: str) -> str:
+        """command with this tree's folder as OUT and the repository's paths relative to it."""
+        return portable_command(command, self.out, REPO)
 
     # evaluations --------------------------------------------------------------------------
     def eval(self, split: str, name: str) -> EvalResult | None:

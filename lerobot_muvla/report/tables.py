@@ -59,7 +59,7 @@ def metric_table(tree: OutTree, split: str, rows: Sequence[tuple[str, str]]) -> 
         s = r.summary
         body.append([label, num(s["success"]), num(s["spl"]), num(s["soft_spl"]), num(s["distance_to_goal"], 2),
                      str(r.n)])  # fmt: skip
-        commands.append(f"- {label}: {code(r.command) if r.command else '(no command.txt)'}")
+        commands.append(f"- {label}: {code(tree.portable(r.command)) if r.command else '(no command.txt)'}")
     return md_table(["", *METRIC_HEADER], body), commands, have
 
 
@@ -138,7 +138,7 @@ def map_table(tree: OutTree) -> str:
                 f"{d['ci95_low']:+.3f} to {d['ci95_high']:+.3f})"
             )
         commands.append(
-            f"- {name}: {code(doc['command']) if doc.get('command') else '(no command recorded)'}"
+            f"- {name}: {code(tree.portable(doc['command'])) if doc.get('command') else '(no command recorded)'}"
         )
     header = ["ablation", "condition", "fact precision", "fact recall", "fact F1", "category F1",
               "facts / frame", "frames"]  # fmt: skip
@@ -167,7 +167,9 @@ def scale_section(tree: OutTree) -> str:
         s = c["summary"]
         rows.append([folder, str(s.get("episodes")), str(s.get("frames")), num(s.get("success")),
                      str(c["config"].get("first_house", "—"))])  # fmt: skip
-        commands.append(f"- {folder}: {code(c['command']) if c['command'] else '(no command.txt)'}")
+        commands.append(
+            f"- {folder}: {code(tree.portable(c['command'])) if c['command'] else '(no command.txt)'}"
+        )
     out += [
         "Demonstrations:",
         "",
@@ -183,7 +185,7 @@ def scale_section(tree: OutTree) -> str:
         for d in data:
             if d["command"] and d["command"] not in seen:
                 seen.add(d["command"])
-                commands.append(f"- {d['name'].rsplit('/', 1)[0]}: {code(d['command'])}")
+                commands.append(f"- {d['name'].rsplit('/', 1)[0]}: {code(tree.portable(d['command']))}")
     runs = tree.runs()
     if runs:
         out += ["Training runs (lerobot-train through muvla-train):", "",
@@ -195,7 +197,7 @@ def scale_section(tree: OutTree) -> str:
         for r in runs:
             if r["command"] and r["ablation"] not in seen:
                 seen.add(r["ablation"])
-                commands.append(f"- train {r['ablation']}: {code(r['command'])}")
+                commands.append(f"- train {r['ablation']}: {code(tree.portable(r['command']))}")
     else:
         out += ["Training runs: none under OUT/runs.", ""]
     if commands:
