@@ -43,3 +43,22 @@ def test_aggregate_means():
         "n_episodes": 2,
     }
     assert math.isnan(metrics.aggregate([])["spl"])
+
+
+def test_success_counts_the_cells_exactly_at_the_success_distance():
+    """Why <= and not habitat-lab's <: on the 5 cm grid some floor lies exactly 0.10 m from a view
+    point (sim/metrics.py, is_success); those stops succeed."""
+    import numpy as np
+
+    from lerobot_muvla.constants import SUCCESS_DISTANCE
+    from lerobot_muvla.sim.episodes import load_episodes, pinned_episode_file
+    from lerobot_muvla.sim.simulator import ObjectNavSimulator
+
+    episode = load_episodes(pinned_episode_file("val"))[10]
+    sim = ObjectNavSimulator()
+    sim.reset(episode)
+    field = sim.world.nav.distance_field(episode.goal)
+    at_boundary = np.flatnonzero(field == SUCCESS_DISTANCE)
+    assert at_boundary.size > 0
+    assert metrics.is_success(True, float(field.flat[at_boundary[0]]))
+    assert not metrics.is_success(True, float(np.nextafter(SUCCESS_DISTANCE, 1.0)))

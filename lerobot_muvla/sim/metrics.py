@@ -18,7 +18,13 @@ METRIC_KEYS = ("success", "spl", "soft_spl", "distance_to_goal")
 def is_success(
     called_stop: bool, distance_to_goal: float, success_distance: float = SUCCESS_DISTANCE
 ) -> bool:
-    """Success needs the agent to call STOP within success_distance (geodesic) of a view point."""
+    """Success needs the agent to call STOP within success_distance (geodesic) of a view point.
+
+    habitat-lab tests ``distance < success_distance``; this tests ``<=`` on purpose. Habitat's
+    distances are continuous, so its boundary holds no position; ours are read at 5 cm cell centres,
+    and cells exactly 0.10 m from a view-point cell are real floor (tests/test_metrics.py finds them
+    in a val house). With ``<`` a STOP there would fail, a distinction Habitat's continuous
+    distances never make."""
     return bool(called_stop) and bool(distance_to_goal <= success_distance)
 
 
