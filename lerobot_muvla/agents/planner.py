@@ -19,6 +19,7 @@ import skfmm
 from numba import njit
 
 from lerobot_muvla.constants import ACTION_MOVE_FORWARD, ACTION_TURN_LEFT, ACTION_TURN_RIGHT
+from lerobot_muvla.sim.scene import disk_mask
 
 
 def disk(radius_cells: float) -> np.ndarray:
@@ -29,9 +30,7 @@ def disk(radius_cells: float) -> np.ndarray:
 
 @lru_cache(maxsize=64)
 def _disk(radius_cells: float) -> np.ndarray:
-    r = max(int(math.ceil(radius_cells)), 0)
-    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-    k = ((xx**2 + yy**2) <= radius_cells**2 + 1e-9).astype(np.uint8)
+    k = disk_mask(radius_cells).astype(np.uint8)
     k.flags.writeable = False
     return k
 

@@ -15,15 +15,13 @@ import numpy as np
 from numba import njit
 
 from lerobot_muvla.constants import AGENT_HEIGHT, AGENT_RADIUS, CELL_SIZE, VIEW_POINT_RADIUS
-from lerobot_muvla.sim.scene import House, footprint_mask, interior_mask
+from lerobot_muvla.sim.scene import House, disk_mask, footprint_mask, interior_mask
 
 
 def disk_offsets(radius_cells: float) -> np.ndarray:
-    """(K, 2) integer (drow, dcol) offsets with drow² + dcol² <= radius²: a discrete disk."""
-    r = int(math.floor(radius_cells))
-    dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
-    keep = dr**2 + dc**2 <= radius_cells**2 + 1e-9
-    return np.stack([dr[keep], dc[keep]], axis=1).astype(np.int64)
+    """(K, 2) integer (drow, dcol) offsets of scene.disk_mask's cells, row by row."""
+    mask = disk_mask(radius_cells)
+    return (np.argwhere(mask) - mask.shape[0] // 2).astype(np.int64)
 
 
 @njit(cache=True)

@@ -27,12 +27,6 @@ from lerobot_muvla.sim.scene import STRUCTURE, House, footprint_mask, interior_m
 UNREACHABLE = math.inf
 
 
-def _disk(radius_cells: float) -> np.ndarray:
-    r = int(math.ceil(radius_cells))
-    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-    return (xx**2 + yy**2) <= radius_cells**2
-
-
 class NavGrid:
     """Navigable cells of a house for an agent of a given radius, and distance fields on them."""
 

@@ -88,6 +88,14 @@ def cell_to_world(row: int, col: int, cell: float = CELL_SIZE) -> tuple[float, f
     return (col + 0.5) * cell, (row + 0.5) * cell
 
 
+def disk_mask(radius_cells: float) -> np.ndarray:
+    """(2R+1, 2R+1) bool, R = ceil(radius): the cells whose centre lies within radius_cells of the
+    centre cell. The one disk of the project: agent footprints, dilations, approach radii."""
+    r = max(int(np.ceil(radius_cells)), 0)
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    return (xx**2 + yy**2) <= radius_cells**2 + 1e-9
+
+
 def interior_mask(house: House, cell: float = CELL_SIZE) -> np.ndarray:
     """Cells whose centre lies on some room's floor."""
     rows, cols = house.grid_shape(cell)
