@@ -27,16 +27,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lerobot_muvla.lerobot_train import (
-    DEFAULT_RECIPES,
-    DONE_FILE,
-    checkpoint_of,
-    flag,
-    flatten,
-    lerobot_train_executable,
-    run_to_done,
-    split_extra,
-)
+from lerobot_muvla import lerobot_train
 
 DEFAULT_RECIPE = "navigator_dagger.json"
 
@@ -62,7 +53,7 @@ class DaggerArgs:
     mix: str | None = None  # the labelling demonstrators; None: the demonstrations' mix
     max_steps: int | None = None  # step limit of a driven episode; None: the demonstrations'
     workers: int | None = None
-    recipe: Path = DEFAULT_RECIPES / DEFAULT_RECIPE
+    recipe: Path = lerobot_train.DEFAULT_RECIPES / DEFAULT_RECIPE
     driver_overrides: dict[str, str] = field(default_factory=dict)
     extra: list[str] = field(default_factory=list)  # flags for every lerobot-train run
     check: bool = True  # False: a dry run (muvla-train --dry-run), the inputs need not exist yet
@@ -108,7 +99,7 @@ def dagger_command(a: DaggerArgs) -> list[str]:
 
 def dagger_final(a: DaggerArgs) -> Path:
     """The checkpoint the last round writes."""
-    return checkpoint_of(a.output_root / f"round{a.rounds}" / "train")
+    return lerobot_train.checkpoint_of(a.output_root / f"round{a.rounds}" / "train")
 
 
 def demonstrations_identity(stage2: Path) -> dict:
@@ -172,7 +163,7 @@ class Dagger:
         label = f"[dagger round {r}]"
         traj = self._collect(r, root / "trajectories", driver, label)
         stages = root / "stages"
-        if not (stages / "stage2" / DONE_FILE).is_file():
+        if not (stages / "stage2" / lerobot_train.DONE_FILE).is_file():
             from lerobot_muvla.data.stages import BuildConfig, build_stages
             from lerobot_muvla.data.writer import read_build_info
 
@@ -192,16 +183,16 @@ class Dagger:
                 )
             )
             check_stage(stages / "stage2", label)
-            (stages / "stage2" / DONE_FILE).write_text("built\n")
+            (stages / "stage2" / lerobot_train.DONE_FILE).write_text("built\n")
         merged = root / "data" / "stage2"
-        if not (merged / DONE_FILE).is_file():
+        if not (merged / lerobot_train.DONE_FILE).is_file():
             from lerobot_muvla.data.merge import merge_stage_datasets
 
             print(f"{label} merging {data / 'stage2'} + {stages / 'stage2'} -> {merged}", flush=True)
             merge_stage_datasets(
                 [data / "stage2", stages / "stage2"], merged, f"local/muvla_dagger{r}_stage2", overwrite=True
             )
-            (merged / DONE_FILE).write_text("merged\n")
+            (merged / lerobot_train.DONE_FILE).write_text("merged\n")
         return self._train(root / "train", previous, merged, label), root / "data"
 
     def _collect(self, r: int, out: Path, driver: Path, label: str) -> Path:
@@ -239,16 +230,20 @@ class Dagger:
 
     def _train(self, run_dir: Path, previous: Path, dataset: Path, label: str) -> Path:
         check_pretrained(previous)
-        ckpt = checkpoint_of(run_dir)
-        if (run_dir / DONE_FILE).is_file() and ckpt.is_dir():
+        ckpt = lerobot_train.checkpoint_of(run_dir)
+        if (run_dir / lerobot_train.DONE_FILE).is_file() and ckpt.is_dir():
             print(f"{label} training done before, skipping ({ckpt})", flush=True)
             return ckpt
         if ckpt.is_dir():
-            cmd = [lerobot_train_executable(), f"--config_path={ckpt / 'train_config.json'}", "--resume=true"]
+            cmd = [
+                lerobot_train.lerobot_train_executable(),
+                f"--config_path={ckpt / 'train_config.json'}",
+                "--resume=true",
+            ]
         else:
             if run_dir.exists():
                 shutil.rmtree(run_dir)
-            recipe = flatten(json.loads(self.args.recipe.read_text()))
+            recipe = lerobot_train.flatten(json.loads(self.args.recipe.read_text()))
             recipe.pop("policy.type", None)
             recipe.update(
                 {
@@ -258,10 +253,13 @@ class Dagger:
                     "output_dir": str(run_dir),
                 }
             )
-            cmd = [lerobot_train_executable(), *(flag(k, v) for k, v in recipe.items())]
+            cmd = [
+                lerobot_train.lerobot_train_executable(),
+                *(lerobot_train.flag(k, v) for k, v in recipe.items()),
+            ]
         cmd += self.args.extra
         print(f"{label} training\n  {shlex.join(cmd)}", flush=True)
-        return run_to_done(cmd, run_dir, label, "muvla-dagger")
+        return lerobot_train.run_to_done(cmd, run_dir, label, "muvla-dagger")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -291,13 +289,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None, help="step limit of a driven episode")
     p.add_argument("--workers", type=int, default=None, help="collection processes (default: one per core)")
     p.add_argument(
-        "--recipe", type=Path, default=DEFAULT_RECIPES / DEFAULT_RECIPE, help="lerobot-train config"
+        "--recipe",
+        type=Path,
+        default=lerobot_train.DEFAULT_RECIPES / DEFAULT_RECIPE,
+        help="lerobot-train config",
     )
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv, extra = split_extra(sys.argv[1:] if argv is None else argv)
+    argv, extra = lerobot_train.split_extra(sys.argv[1:] if argv is None else argv)
     overrides = {}
     rest = []
     for a in argv:
