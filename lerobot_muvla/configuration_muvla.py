@@ -62,6 +62,19 @@ def _listed(values: tuple[str, ...]) -> str:
 _CHECKED_DATASETS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
+def _map_fields() -> dict[str, str]:
+    """{MapConfig field: MUVLAConfig field}: the policy names each map setting with a map_ prefix
+    (map_size keeps its name). Imported here, not at module level: the config import stays light."""
+    import dataclasses
+
+    from lerobot_muvla.data.mapstream import MapConfig
+
+    return {
+        f.name: f.name if f.name.startswith("map_") else f"map_{f.name}"
+        for f in dataclasses.fields(MapConfig)
+    }
+
+
 @PreTrainedConfig.register_subclass("muvla")
 @dataclass
 class MUVLAConfig(PreTrainedConfig):
@@ -285,34 +298,13 @@ class MUVLAConfig(PreTrainedConfig):
         return {k: ft for k, ft in (self.input_features or {}).items() if ft.type is FeatureType.VISUAL}
 
     def map_settings(self) -> dict:
-        """The MapConfig (lerobot_muvla.data.mapstream) the inference processor builds."""
-        return {
-            "map_size": self.map_size,
-            "image_size": self.map_image_size,
-            "crop_m": self.map_crop_m,
-            "sensor_width": self.map_sensor_width,
-            "sensor_height": self.map_sensor_height,
-            "hfov_deg": self.map_hfov_deg,
-            "camera_height": self.map_camera_height,
-            "min_depth": self.map_min_depth,
-            "max_depth": self.map_max_depth,
-            "mark_goal": self.map_mark_goal,
-        }
+        """The MapConfig (lerobot_muvla.data.mapstream) the inference processor builds: each of its
+        fields from this config's field of the same name with the map_ prefix."""
+        return {name: getattr(self, field) for name, field in _map_fields().items()}
 
     def set_map_settings(self, settings: dict) -> None:
         """Copy a dataset's meta/muvla.json "map" block into the config (inverse of map_settings)."""
-        names = {
-            "map_size": "map_size",
-            "image_size": "map_image_size",
-            "crop_m": "map_crop_m",
-            "sensor_width": "map_sensor_width",
-            "sensor_height": "map_sensor_height",
-            "hfov_deg": "map_hfov_deg",
-            "camera_height": "map_camera_height",
-            "min_depth": "map_min_depth",
-            "max_depth": "map_max_depth",
-            "mark_goal": "map_mark_goal",
-        }
+        names = _map_fields()
         unknown = set(settings) - set(names)
         if unknown:
             raise ValueError(f"unknown map settings {sorted(unknown)}; known: {sorted(names)}")

@@ -447,3 +447,24 @@ def test_history_only_frames_get_no_action_loss():
     losses = [policy.forward(b)[0] for b in (padded, marked, other)]
     assert torch.allclose(losses[0], losses[1]) and torch.allclose(losses[1], losses[2])
     assert not torch.allclose(losses[1], policy.forward(batch)[0])
+
+
+def test_policy_defaults_agree_with_the_network_and_map_configs():
+    """MUVLAConfig repeats the network's and the map's fields flat (LeRobot's --policy.KEY flags);
+    each repeated default must be the one the part itself has."""
+    import dataclasses
+
+    from lerobot_muvla.configuration_muvla import _map_fields
+    from lerobot_muvla.data.mapstream import MapConfig
+    from lerobot_muvla.model.network import MUVLANetworkConfig
+
+    policy, network, map_config = MUVLAConfig(), MUVLANetworkConfig(), MapConfig()
+    shared = [f.name for f in dataclasses.fields(MUVLANetworkConfig) if hasattr(policy, f.name)]
+    assert len(shared) >= 30
+    assert {n: getattr(policy, n) for n in shared} == {n: getattr(network, n) for n in shared}
+    fields = _map_fields()
+    assert set(fields) == {f.name for f in dataclasses.fields(MapConfig)}
+    assert policy.map_settings() == dataclasses.asdict(map_config)
+    moved = MUVLAConfig()
+    moved.set_map_settings({**dataclasses.asdict(map_config), "crop_m": 12.0, "mark_goal": True})
+    assert moved.map_crop_m == 12.0 and moved.map_mark_goal is True
