@@ -272,9 +272,9 @@ def test_malformed_summary_is_an_error_not_a_missing_row(tmp_path):
 
 def test_notes_are_linked_by_section_and_every_link_resolves(tmp_path):
     make_tree(tmp_path)
-    notes = tmp_path / "docs" / "run_history.md"
+    notes = tmp_path / "docs" / "notes.md"
     notes.parent.mkdir()
-    notes.write_text("# History\n\n## Run X, by hand (2026-12-12, session 5)\n\nA run outside OUT.\n")
+    notes.write_text("# Runs\n\n## Run X, by hand (stage 2, 1 000 x 32)\n\nA run outside OUT.\n")
     results, images = tmp_path / "docs" / "RESULTS.md", tmp_path / "docs" / "images" / "results"
     rc = cli.main([str(tmp_path), "--results", str(results), "--images", str(images), "--no-replay",
                    "--notes", str(notes)])  # fmt: skip
@@ -282,7 +282,7 @@ def test_notes_are_linked_by_section_and_every_link_resolves(tmp_path):
     text = results.read_text()
     assert text.index("## Wall time") < text.index("## Notes by hand")
     assert (
-        "- [Run X, by hand (2026-12-12, session 5)](run_history.md#run-x-by-hand-2026-12-12-session-5)"
+        "- [Run X, by hand (stage 2, 1 000 x 32)](notes.md#run-x-by-hand-stage-2-1-000-x-32)"
         in text
     )
     assert "A run outside OUT." not in text
