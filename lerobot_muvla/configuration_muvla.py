@@ -22,6 +22,7 @@ from lerobot_muvla.data import features as F
 from lerobot_muvla.data.rewards import REWARD_TYPES
 
 REWARD_WEIGHTINGS = ("softplus", "none", "exp")
+STAGE3_OBJECTIVES = ("reward_amplification", "grpo")
 
 # The dataset features the policy reads (one home: data/features.py).
 RGB_KEY, MAP_KEY, STATE_KEY, DEPTH_KEY, SEMANTIC_KEY = F.RGB, F.MAP, F.STATE, F.DEPTH, F.SEMANTIC
@@ -169,6 +170,15 @@ class MUVLAConfig(PreTrainedConfig):
     # What the stage-3 dataset's next.reward holds: progress4 / instant / turning (checked against
     # the dataset's meta/muvla.json; "instant" uses RTG_t = R_t, one step).
     reward_type: str = "progress4"
+    # What stage 3 optimises: "reward_amplification" (the paper's method, above) or "grpo", Table 4's
+    # last row: per training sample a group of grpo_group_size chunks drawn from the policy, each
+    # rewarded 0.25 per action equal to the dataset's, advantages normalised within the group, the
+    # clipped GRPO objective with a KL term (grpo_kl_weight) to the stage-2 policy; offline.
+    stage3_objective: str = "reward_amplification"
+    grpo_group_size: int = 4
+    grpo_clip: float = 0.2
+    grpo_kl_weight: float = 0.04
+    grpo_temperature: float = 1.0
 
     # ---- training speed: outputs of the frozen encoders (E_obs always, E_map in stages 2-3) per
     # dataset frame (the batch's "index"), reused when a frame comes back; least recently used out
@@ -227,6 +237,18 @@ class MUVLAConfig(PreTrainedConfig):
             raise ValueError(
                 f"--policy.reward_weighting={self.reward_weighting!r} is unknown: expected one of "
                 f"{_listed(REWARD_WEIGHTINGS)}"
+            )
+        if self.stage3_objective not in STAGE3_OBJECTIVES:
+            raise ValueError(
+                f"--policy.stage3_objective={self.stage3_objective!r} is unknown: expected one of "
+                f"{_listed(STAGE3_OBJECTIVES)}"
+            )
+        if self.grpo_group_size < 2:
+            raise ValueError(f"--policy.grpo_group_size={self.grpo_group_size} must be >= 2 (a group)")
+        if not (self.grpo_clip > 0 and self.grpo_kl_weight >= 0 and self.grpo_temperature > 0):
+            raise ValueError(
+                f"--policy.grpo_clip={self.grpo_clip}, grpo_kl_weight={self.grpo_kl_weight} and "
+                f"grpo_temperature={self.grpo_temperature} must be > 0, >= 0 and > 0"
             )
         if self.reward_type not in REWARD_TYPES:
             raise ValueError(
@@ -384,5 +406,7 @@ class MUVLAConfig(PreTrainedConfig):
         ours = {f.name for f in dataclasses.fields(self)}
         names = [f.name for f in dataclasses.fields(MUVLANetworkConfig) if f.name in ours]
         kwargs = {n: getattr(self, n) for n in names}
-        kwargs["with_reward_head"] = self.stage == "reward_amplification" and self.use_reward_head
+        kwargs["with_reward_head"] = (
+            self.stage == "reward_amplification" and self.use_reward_head and self.stage3_objective != "grpo"
+        )
         return kwargs

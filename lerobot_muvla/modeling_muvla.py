@@ -23,6 +23,7 @@ and tells the processor's online map that a new episode starts.
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import math
@@ -46,7 +47,14 @@ from lerobot_muvla.configuration_muvla import (
 )
 from lerobot_muvla.data.preflight import check_training_dataset
 from lerobot_muvla.model.feature_cache import FrozenFeatureCache
-from lerobot_muvla.model.losses import expectile_loss, reward_weights, rtg_from_rewards
+from lerobot_muvla.model.losses import (
+    chunk_match_rewards,
+    expectile_loss,
+    group_advantages,
+    grpo_loss,
+    reward_weights,
+    rtg_from_rewards,
+)
 from lerobot_muvla.model.network import EncodedFrames, EncodedMap, MUVLANetwork, MUVLANetworkConfig
 
 logger = logging.getLogger(__name__)
@@ -75,6 +83,7 @@ class MUVLAPolicy(PreTrainedPolicy):
         self.model = MUVLANetwork(MUVLANetworkConfig(**config.network_kwargs()))
         self.model.set_stage(config.stage)
         self._feature_caches: dict[str, FrozenFeatureCache] | None = None  # built at the first batch
+        self._grpo_reference: tuple[MUVLANetwork] | None = None  # GRPO's frozen stage-2 policy
         self._losses = {
             "map_understanding": self._map_understanding_loss,
             "behavior_cloning": self._behavior_cloning_loss,
@@ -331,8 +340,11 @@ class MUVLAPolicy(PreTrainedPolicy):
     def _reward_amplification_loss(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Stage 3: mean_i w(RTG_i) * L_BC,i + lambda * L_expectile(RTG_hat, RTG), RTG_t from the
         next.reward window (gamma, padding past the episode end adds nothing). The instant-reward
-        ablation uses R_t alone (K = 1). Auxiliary D_t text as in stage 2."""
+        ablation uses R_t alone (K = 1). Auxiliary D_t text as in stage 2. With
+        stage3_objective="grpo" the GRPO objective replaces it (_grpo_loss)."""
         cfg = self.config
+        if cfg.stage3_objective == "grpo":
+            return self._grpo_loss(batch)
         rtg = self.returns_to_go(batch)
         inputs = self._model_inputs(batch)
         actions, pad = self._action_targets(batch)
@@ -358,6 +370,45 @@ class MUVLAPolicy(PreTrainedPolicy):
             loss = loss + cfg.text_loss_weight * text["loss"]
             info["loss_text"] = float(text["loss"].detach())
         return loss, info
+
+    def _grpo_loss(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        """Table 4's GRPO in place of stage 3, offline as in the paper: for each sample a group of
+        grpo_group_size chunks drawn from the policy, each rewarded 0.25 per action equal to the
+        dataset's (model/losses.py), advantages normalised within the group, and the clipped GRPO
+        objective with a KL term to the frozen stage-2 policy. Auxiliary D_t text as in stage 2."""
+        cfg = self.config
+        inputs = self._model_inputs(batch)
+        targets, pad = self._action_targets(batch)
+        group = torch.arange(targets.shape[0], device=targets.device).repeat_interleave(cfg.grpo_group_size)
+        group_inputs = {k: v if v is None else v[group] for k, v in inputs.items()}
+        group_pad = None if pad is None else pad[group]
+        sampled, old_logp = self.model.sample_chunks(group_inputs, cfg.grpo_temperature)
+        rewards = chunk_match_rewards(sampled, targets[group], group_pad)
+        advantages = group_advantages(rewards, cfg.grpo_group_size)
+        logp = self.model.chunk_log_probs(group_inputs, sampled, cfg.grpo_temperature)
+        with torch.no_grad():
+            ref_logp = self._grpo_reference_network().chunk_log_probs(
+                group_inputs, sampled, cfg.grpo_temperature
+            )
+        loss, info = grpo_loss(
+            logp, old_logp, ref_logp, advantages, group_pad, cfg.grpo_clip, cfg.grpo_kl_weight
+        )
+        info.update(reward_mean=float(rewards.mean()), reward_max=float(rewards.max()))
+        text = self._auxiliary_text_loss(batch, inputs)
+        if text is not None:
+            loss = loss + cfg.text_loss_weight * text["loss"]
+            info["loss_text"] = float(text["loss"].detach())
+        return loss, info
+
+    def _grpo_reference_network(self) -> MUVLANetwork:
+        """The policy GRPO's KL term holds the trained one to: a frozen copy of the network as it was
+        at the first stage-3 step, i.e. the stage-2 checkpoint it continues (a resumed run copies the
+        resumed weights). Held in a tuple, so it is neither a submodule nor in the checkpoint."""
+        if self._grpo_reference is None:
+            reference = copy.deepcopy(self.model).eval()
+            reference.requires_grad_(False)
+            self._grpo_reference = (reference,)
+        return self._grpo_reference[0]
 
     def returns_to_go(self, batch: dict[str, Tensor]) -> Tensor:
         """RTG_t (B,) from next.reward (B, K) and its pad mask (episode end)."""

@@ -48,7 +48,7 @@ def test_dry_run_full_profile_lists_every_step(tmp_path, capsys):
         assert f"map_understanding/{name}: would run" in text
     assert "lerobot_muvla.report" in text and "--results docs/RESULTS.md" in text
     # collect, build, train, agents, MUVLA evaluations (the navigator on 3 splits, full on 2), map, report
-    assert text.count("would run") == 3 + 5 + 15 + 12 + (3 + 2 + 13) + 4 + 1
+    assert text.count("would run") == 3 + 5 + 16 + 12 + (3 + 2 + 14) + 4 + 1
 
 
 def test_dry_run_small_profile_uses_a_recipes_copy(tmp_path, capsys):

@@ -493,6 +493,30 @@ class MUVLANetwork(nn.Module):
             out["rtg"] = self.reward_head(pooled)
         return out
 
+    def chunk_log_probs(self, inputs: dict, actions: torch.Tensor, temperature: float = 1.0) -> torch.Tensor:
+        """(B, K) log-probabilities of given chunks under softmax(logits / temperature), teacher-forced
+        (``inputs``: forward_actions' arguments but the actions); differentiable."""
+        logits = self.forward_actions(**inputs, actions=actions)["logits"]
+        logp = F.log_softmax(logits.float() / temperature, dim=-1)
+        return logp.gather(-1, actions[..., None]).squeeze(-1)
+
+    @torch.no_grad()
+    def sample_chunks(self, inputs: dict, temperature: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+        """Chunks drawn from the policy: a_k ~ softmax(logits_k / temperature) given a_<k, every
+        action STOP included (GRPO's rollouts; acting uses generate_actions). (B, K) ids and their
+        (B, K) log-probabilities. K teacher-forced passes, each drawing one more step: the chunk is
+        causal, so the steps not drawn yet do not change the logits of those drawn."""
+        b, k = inputs["instruction_ids"].shape[0], self.cfg.chunk_size
+        device = inputs["instruction_ids"].device
+        actions = torch.full((b, k), ACTION_MOVE_FORWARD, dtype=torch.long, device=device)
+        logp = torch.empty(b, k, device=device)
+        for step in range(k):
+            logits = self.forward_actions(**inputs, actions=actions)["logits"][:, step].float()
+            step_logp = F.log_softmax(logits / temperature, dim=-1)
+            actions[:, step] = torch.multinomial(step_logp.exp(), 1).squeeze(-1)
+            logp[:, step] = step_logp.gather(-1, actions[:, step : step + 1]).squeeze(-1)
+        return actions, logp
+
     def _decision_prefix(
         self, rgb_history, history_pad, rgb, map_image, instruction_ids, instruction_mask, guesses=None
     ):

@@ -134,7 +134,6 @@ def render(
         "## Table 4: reward variants",
         "",
         t4,
-        "The paper's GRPO row is not implemented.",
         "",
         "## Is the map understood? (stage 1)",
         "",

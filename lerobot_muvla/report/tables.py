@@ -22,7 +22,8 @@ TABLE3 = (("no_map", "map input off"), ("no_cot", "stage 1 without CoT"),
           ("no_description_no_stage3", "CoT-only stage 1, no stage 3"), ("full", "full (reference)"))  # fmt: skip
 TABLE4 = (("no_reward_head", "no reward head"), ("weight_none", "no reward weighting"),
           ("weight_exp", "exp(RTG) weighting"), ("reward_instant", "instant reward"),
-          ("reward_turning", "turning-penalised reward"), ("full", "full (reference)"))  # fmt: skip
+          ("reward_turning", "turning-penalised reward"), ("grpo", "GRPO in place of stage 3"),
+          ("full", "full (reference)"))  # fmt: skip
 METRIC_HEADER = ["SR", "SPL", "SoftSPL", "DTG (m)", "episodes"]
 MAP_CONDITIONS = ("map", "shuffled", "blank")  # always listed; the no-map priors when recorded
 MAP_PRIORS = ("prior_matched", "prior_best")
