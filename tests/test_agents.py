@@ -215,13 +215,13 @@ def generated_episodes():
 @pytest.mark.parametrize("name", ["fbe", "l3mvn"])
 def test_agents_succeed_on_generated_houses(name, generated_episodes):
     from lerobot_muvla.agents.language_head import FeedForwardPrior, train_room_sets
-    from lerobot_muvla.eval.run import run_episode
+    from lerobot_muvla.envs.objectnav_env import play_episode
 
     env = ObjectNavEnv(episodes=generated_episodes, render_mode=None)
     # The shipped head is fit on 200 train houses (~10 s); 15 keep this test fast.
     kwargs = {"prior": FeedForwardPrior(rooms=train_room_sets(1000, 1015))} if name == "l3mvn" else {}
     agent = make_agent(name, **kwargs)
-    rows = [run_episode(env, agent, i) for i in range(len(generated_episodes))]
+    rows = [play_episode(env, agent, i) for i in range(len(generated_episodes))]
     assert sum(r["success"] for r in rows) >= len(rows) - 1
     assert np.mean([r["spl"] for r in rows]) > 0.3
     assert all(r["num_steps"] <= 500 for r in rows)
