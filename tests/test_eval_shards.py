@@ -77,6 +77,7 @@ def _first_actions(agent, env, index: int, n: int) -> list[int]:
     return actions
 
 
+@pytest.mark.slow
 def test_a_sampling_policy_plays_an_episode_the_same_after_any_other():
     from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
     from lerobot_muvla.eval.policy_agent import PolicyAgent

@@ -56,6 +56,7 @@ def test_grpo_loss_by_hand():
     assert float(logp.grad[0, 1]) == pytest.approx(expected, rel=1e-5)
 
 
+@pytest.mark.slow
 def test_sampled_chunks_follow_the_policy_and_their_log_probs_are_its_own():
     policy = tiny_policy(stage="reward_amplification", stage3_objective="grpo", text_loss_weight=0.0)
     policy.eval()
