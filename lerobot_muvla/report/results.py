@@ -59,11 +59,7 @@ def portable_command(command: str, out: Path, repo: Path) -> str:
             words.append(f"{flag}={portable_path(value, out, repo)}")
         else:
             words.append(portable_path(word, out, repo))
-    return " ".join(_quote(w) for w in words)
-
-
-def _quote(word: str) -> str:
-    return word if word and all(c.isalnum() or c in "-_./=:,+@%" for c in word) else shlex.quote(word)
+    return shlex.join(words)
 
 
 def command_arg(command: str | None, flag: str) -> str | None:
