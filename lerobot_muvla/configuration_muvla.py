@@ -1,8 +1,9 @@
 """MUVLAConfig: the LeRobot policy config of MUVLA (``--policy.type=muvla``).
 
 The module name is load-bearing: LeRobot's factory derives ``modeling_muvla.MUVLAPolicy`` and
-``processor_muvla.make_muvla_pre_post_processors`` from it. The network sizes map one to one onto
-``lerobot_muvla.model.MUVLANetworkConfig`` (see docs/model.md); the defaults are the small CPU model.
+``processor_muvla.make_muvla_pre_post_processors`` from it. The network's sizes are inherited from
+``lerobot_muvla.model.settings.NetworkSettings`` (see docs/model.md), the one place they are
+defined; the defaults are the small CPU model.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from lerobot.optim import AdamWConfig, CosineDecayWithWarmupSchedulerConfig
 from lerobot_muvla.constants import STAGES
 from lerobot_muvla.data import features as F
 from lerobot_muvla.data.rewards import REWARD_TYPES
+from lerobot_muvla.model.settings import MAP_ENCODERS, NetworkSettings
 
 REWARD_WEIGHTINGS = ("softplus", "none", "exp")
 STAGE3_OBJECTIVES = ("reward_amplification", "grpo")
@@ -78,8 +80,11 @@ def _map_fields() -> dict[str, str]:
 
 @PreTrainedConfig.register_subclass("muvla")
 @dataclass
-class MUVLAConfig(PreTrainedConfig):
-    """Every field of the MUVLA policy. Sizes default to the small CPU model of docs/model.md."""
+class MUVLAConfig(PreTrainedConfig, NetworkSettings):
+    """Every field of the MUVLA policy. The network's sizes and switches (image sizes, n_history,
+    chunk_size, E_obs, E_map, G_H, F, the LLM, the heads' widths) are inherited from
+    ``lerobot_muvla.model.settings.NetworkSettings``, their one definition; the fields below are the
+    policy's own."""
 
     # ---- training stage (paper §Training): which loss forward() computes and what is frozen.
     # "map_understanding" (stage 1: D_t / CoT text from the map), "behavior_cloning" (stage 2: CE on
@@ -87,10 +92,8 @@ class MUVLAConfig(PreTrainedConfig):
     # weighted BC + expectile RTG regression). Continue a checkpoint with --policy.path=... --policy.stage=...
     stage: str = "behavior_cloning"
 
-    # ---- time structure
-    n_obs_steps: int = 1  # LeRobot's field; MUVLA's history is n_history (below), not stacked obs steps
-    n_history: int = 3  # previous frames t-3..t-1 fed to the Q-Former (paper: three)
-    chunk_size: int = 4  # actions predicted per decision (paper: the next four)
+    # ---- time structure (n_history and chunk_size: NetworkSettings)
+    n_obs_steps: int = 1  # LeRobot's field; MUVLA's history is n_history, not stacked obs steps
     n_action_steps: int = (
         4  # actions executed from each predicted chunk before deciding again (<= chunk_size)
     )
@@ -104,46 +107,7 @@ class MUVLAConfig(PreTrainedConfig):
     # to stop only when sure; the best (or drawn) move is taken instead.
     stop_threshold: float = 0.0
 
-    # ---- inputs
-    image_size: int = 128  # RGB frames are resized to this square size if the dataset/env differs
-    map_image_size: int = 128  # egocentric map image side (the datasets store 128)
-
-    # ---- E_obs: pretrained and frozen in every stage. "muvla_cnn" (ours, weights shipped in
-    # lerobot_muvla/assets/obs_encoder/) or "torchvision:<resnet>" (local ImageNet weights only).
-    obs_encoder: str = "muvla_cnn"
-    obs_encoder_weights: str | None = "default"  # "default", a .safetensors path, or None (random: tests)
-    current_obs_pool: int = 2  # avg-pool the current frame's 8x8 token grid by this factor
-    history_obs_pool: int = 2  # the same for the history frames before the Q-Former
-
-    # ---- E_map (ViT over the map image)
-    use_map: bool = True  # ablation "map input off": no map encoder, fusion without cross-attention
-    map_patch_size: int = 16
-    map_dim: int = 128  # also the fusion width and the projector's input
-    map_layers: int = 3
-    map_heads: int = 4
-
-    # ---- G_H (Q-Former over the history) and F (observation-queries / map-keys fusion)
-    qformer_queries: int = 8
-    qformer_layers: int = 2
-    qformer_heads: int = 4
-    fusion_layers: int = 2
-    fusion_heads: int = 4
-    mlp_ratio: float = 4.0
-    dropout: float = 0.0
-
-    # ---- LLM: a HF causal LM built from these sizes unless llm_name_or_path names a local
-    # pretrained model (directory or hub id already in the cache; nothing is downloaded).
-    llm_name_or_path: str | None = None
-    llm_type: str = "llama"  # llama / qwen2 / qwen3 / mistral when built from sizes
-    llm_hidden_size: int = 256
-    llm_layers: int = 4
-    llm_heads: int = 4
-    llm_kv_heads: int | None = None
-    llm_intermediate_size: int = 512
-    llm_max_position_embeddings: int = 1024
-    llm_attn_implementation: str = "sdpa"
-    tokenizer_name_or_path: str | None = None  # None = the shipped word-level tokenizer
-    vocab_size: int | None = None  # None = tokenizer size rounded up to a multiple of 64
+    # ---- instruction
     instruction_max_length: int = 16  # task strings are tokenised to this many ids ("Find a chair." = 4)
 
     # ---- stage-2 auxiliary text loss: D_t (observation.text.description_ids) predicted from the
@@ -152,16 +116,12 @@ class MUVLAConfig(PreTrainedConfig):
     text_loss_weight: float = 0.1
     text_loss_fraction: float = 0.125
 
-    # ---- stage-1 targets (ablations "CoT off" / "description off") and inputs
+    # ---- stage-1 targets (ablations "CoT off" / "description off")
     use_description: bool = True
     use_cot: bool = True
-    map_understanding_with_obs: bool = False  # stage 1 on fused map+observation tokens (trains G_H, F)
-    # E_map trains in stages 2-3 as well (the paper freezes it after stage 1; see docs/policy.md).
-    train_map_encoder: bool = False
 
     # ---- stage 3 (reward amplification): L = w(RTG_t) * L_BC + rtg_lambda * L_expectile(tau)
     use_reward_head: bool = True  # ablation "reward head off" (stage 3 then is plain BC)
-    reward_head_hidden: int = 128
     rtg_tau: float = 0.3  # expectile; < 0.5 is an upper expectile with the paper's sign (docs/model.md)
     rtg_horizon: int = 4  # K: RTG_t = sum_{k<K} gamma^k R_{t+k}; also the stage-3 reward window
     rtg_gamma: float = 0.9
@@ -237,6 +197,10 @@ class MUVLAConfig(PreTrainedConfig):
             raise ValueError(
                 f"--policy.reward_weighting={self.reward_weighting!r} is unknown: expected one of "
                 f"{_listed(REWARD_WEIGHTINGS)}"
+            )
+        if self.map_encoder not in MAP_ENCODERS:
+            raise ValueError(
+                f"--policy.map_encoder={self.map_encoder!r} is unknown: expected one of {_listed(MAP_ENCODERS)}"
             )
         if self.stage3_objective not in STAGE3_OBJECTIVES:
             raise ValueError(
@@ -397,15 +361,11 @@ class MUVLAConfig(PreTrainedConfig):
             pass
 
     def network_kwargs(self) -> dict:
-        """The MUVLANetworkConfig fields this config sets: every field the two share by name (so a
-        new network field only needs adding here once), plus the reward head decided by the stage."""
+        """The MUVLANetworkConfig this config builds: every NetworkSettings field as set here, plus
+        the reward head, which the stage and stage-3 objective decide."""
         import dataclasses
 
-        from lerobot_muvla.model.network import MUVLANetworkConfig  # local: keeps config import light
-
-        ours = {f.name for f in dataclasses.fields(self)}
-        names = [f.name for f in dataclasses.fields(MUVLANetworkConfig) if f.name in ours]
-        kwargs = {n: getattr(self, n) for n in names}
+        kwargs = {f.name: getattr(self, f.name) for f in dataclasses.fields(NetworkSettings)}
         kwargs["with_reward_head"] = (
             self.stage == "reward_amplification" and self.use_reward_head and self.stage3_objective != "grpo"
         )

@@ -7,7 +7,7 @@ import torch
 from lerobot_muvla.model import obs_encoder as obs_encoder_module
 from lerobot_muvla.model.fusion import MapObservationFusion
 from lerobot_muvla.model.heads import ActionHead, RewardHead
-from lerobot_muvla.model.map_encoder import MapEncoder
+from lerobot_muvla.model.map_encoder import ConvMapEncoder, MapEncoder, build_map_encoder
 from lerobot_muvla.model.obs_encoder import (
     ConvObsEncoder,
     build_obs_encoder,
@@ -47,6 +47,31 @@ def test_part_shapes_for_the_default_sizes():
     assert head.teacher_forcing_inputs(torch.tensor([[1, 2, 3, 0]])).shape == (1, 4, 256)
     assert head(torch.randn(2, 4, 256)).shape == (2, 4, 4)
     assert RewardHead(256)(torch.randn(5, 256)).shape == (5,)
+
+
+def test_conv_map_encoder_gives_the_vits_token_grid_and_keeps_where_things_are():
+    """map_encoder="conv": the same (B, 64, dim) tokens as the ViT, and a mark moved across the map
+    changes the tokens around it, not those far away (its features are local)."""
+    torch.manual_seed(0)
+    conv = build_map_encoder("conv", 128, 16, 96, depth=3, n_heads=4, mlp_ratio=4.0, dropout=0.0).eval()
+    assert isinstance(conv, ConvMapEncoder)
+    blank = torch.zeros(1, 3, 128, 128)
+    marked = blank.clone()
+    marked[:, 0, 8:16, 8:16] = 1.0  # a red square in patch (0, 0)
+    with torch.no_grad():
+        tokens, tokens_marked = conv(blank), conv(marked)
+    assert tokens.shape == (1, 64, 96)
+    change = (tokens_marked - tokens).norm(dim=-1).view(8, 8)
+    assert change[0, 0] > 0 and change[0, 0] == change.max()
+    assert torch.count_nonzero(change[4:, 4:]) == 0  # beyond the receptive field
+    for bad, message in (
+        (dict(image_size=96, patch_size=24), "patch_size 4"),
+        (dict(image_size=100), "multiple"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            ConvMapEncoder(**{"image_size": 128, "patch_size": 16, **bad})
+    with pytest.raises(ValueError, match="unknown map_encoder 'resnet'"):
+        build_map_encoder("resnet", 128, 16, 96, 3, 4, 4.0, 0.0)
 
 
 def test_qformer_output_does_not_depend_on_padded_frames():

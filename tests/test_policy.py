@@ -449,19 +449,25 @@ def test_history_only_frames_get_no_action_loss():
     assert not torch.allclose(losses[1], policy.forward(batch)[0])
 
 
-def test_policy_defaults_agree_with_the_network_and_map_configs():
-    """MUVLAConfig repeats the network's and the map's fields flat (LeRobot's --policy.KEY flags);
-    each repeated default must be the one the part itself has."""
+def test_policy_inherits_the_network_settings_and_agrees_with_the_map_config():
+    """The network's sizes are defined once (NetworkSettings) and inherited by the policy config: no
+    field is redefined in MUVLAConfig's body, every one reaches the network, and a flag set on the
+    policy is the network's. The map settings are the policy's map_* fields, one name rule."""
     import dataclasses
 
     from lerobot_muvla.configuration_muvla import _map_fields
     from lerobot_muvla.data.mapstream import MapConfig
     from lerobot_muvla.model.network import MUVLANetworkConfig
+    from lerobot_muvla.model.settings import NetworkSettings
 
-    policy, network, map_config = MUVLAConfig(), MUVLANetworkConfig(), MapConfig()
-    shared = [f.name for f in dataclasses.fields(MUVLANetworkConfig) if hasattr(policy, f.name)]
+    shared = {f.name for f in dataclasses.fields(NetworkSettings)}
     assert len(shared) >= 30
-    assert {n: getattr(policy, n) for n in shared} == {n: getattr(network, n) for n in shared}
+    assert not shared & set(MUVLAConfig.__annotations__), "MUVLAConfig redefines a NetworkSettings field"
+    network = MUVLANetworkConfig(**MUVLAConfig().network_kwargs())
+    assert dataclasses.asdict(network) == dataclasses.asdict(MUVLANetworkConfig())
+    changed = MUVLAConfig(map_layers=2, llm_hidden_size=128, stage="reward_amplification").network_kwargs()
+    assert (changed["map_layers"], changed["llm_hidden_size"], changed["with_reward_head"]) == (2, 128, True)
+    policy, map_config = MUVLAConfig(), MapConfig()
     fields = _map_fields()
     assert set(fields) == {f.name for f in dataclasses.fields(MapConfig)}
     assert policy.map_settings() == dataclasses.asdict(map_config)

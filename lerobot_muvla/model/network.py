@@ -1,7 +1,7 @@
 """MUVLANetwork: E_obs, E_map, G_H, F, P, the LLM and the heads, assembled (paper §Model Architecture).
 
-Plain torch: the LeRobot policy (modeling_muvla.py) wraps it, maps its config onto
-MUVLANetworkConfig and feeds it batches. Token sequence seen by the LLM:
+Plain torch: the LeRobot policy (modeling_muvla.py) wraps it, builds its MUVLANetworkConfig from
+the settings the policy config inherits, and feeds it batches. Token sequence seen by the LLM:
 
     actions:  [<bos>] [P(F(G_H(history) ++ E_obs(current), E_map(map)))] [instruction] [start, a_0, a_1, a_2]
     text:     [<bos>] [P(E_map(map))  or the fused tokens above]          [prompt]      [target] [<eos>]
@@ -23,11 +23,12 @@ from lerobot_muvla.model.backbone import build_llm, decoder_forward, embed_token
 from lerobot_muvla.model.fusion import MapObservationFusion
 from lerobot_muvla.model.heads import ActionHead, RewardHead
 from lerobot_muvla.model.losses import bc_loss
-from lerobot_muvla.model.map_encoder import MapEncoder
-from lerobot_muvla.model.obs_encoder import DEFAULT_OBS_ENCODER, build_obs_encoder
+from lerobot_muvla.model.map_encoder import build_map_encoder
+from lerobot_muvla.model.obs_encoder import build_obs_encoder
 from lerobot_muvla.model.projector import Projector
 from lerobot_muvla.model.qformer import HistoryQFormer
 from lerobot_muvla.model.sequence import pack_segments
+from lerobot_muvla.model.settings import NetworkSettings
 from lerobot_muvla.model.tokenizer import load_tokenizer
 
 PARTS: tuple[str, ...] = (
@@ -50,57 +51,12 @@ IGNORE_INDEX = -100
 
 
 @dataclass
-class MUVLANetworkConfig:
-    """Sizes and switches of the network. Defaults: the small CPU model (see docs/model.md)."""
+class MUVLANetworkConfig(NetworkSettings):
+    """NetworkSettings (model/settings.py, the sizes the policy config shares) plus what only the
+    network decides: the action count and whether F_reward is built (the policy decides it by stage)."""
 
-    # Inputs. Frames and map images are float (B, 3, H, W) in [0, 1].
-    image_size: int = 128
-    map_image_size: int = 128
-    n_history: int = 3  # previous frames t-3, t-2, t-1 (oldest first) for the Q-Former
-    chunk_size: int = 4  # actions predicted per decision
     n_actions: int = NUM_ACTIONS
-    # E_obs: "muvla_cnn" or "torchvision:<resnet>"; weights "default" (shipped / torch.hub cache),
-    # a file, or None (random init: unit tests only, the encoder is frozen).
-    obs_encoder: str = DEFAULT_OBS_ENCODER
-    obs_encoder_weights: str | None = "default"
-    # Average-pool the token grid (8x8 -> 4x4): the current frame's, to keep the LLM input short, and
-    # the history frames', to keep the Q-Former's memory small (3 x 16 tokens).
-    current_obs_pool: int = 2
-    history_obs_pool: int = 2
-    # E_map. use_map=False is the "map input off" ablation: no map encoder, fusion without cross-attention.
-    use_map: bool = True
-    map_patch_size: int = 16
-    map_dim: int = 128  # also the fusion width and the projector's input
-    map_layers: int = 3
-    map_heads: int = 4
-    # G_H and F
-    qformer_queries: int = 8
-    qformer_layers: int = 2
-    qformer_heads: int = 4
-    fusion_layers: int = 2
-    fusion_heads: int = 4
-    mlp_ratio: float = 4.0
-    dropout: float = 0.0
-    # LLM: built from these sizes unless llm_name_or_path names a pretrained causal LM.
-    llm_name_or_path: str | None = None
-    llm_type: str = "llama"
-    llm_hidden_size: int = 256
-    llm_layers: int = 4
-    llm_heads: int = 4
-    llm_kv_heads: int | None = None
-    llm_intermediate_size: int = 512
-    llm_max_position_embeddings: int = 1024
-    llm_attn_implementation: str = "sdpa"
-    tokenizer_name_or_path: str | None = None  # None = the shipped word-level tokenizer
-    vocab_size: int | None = None  # None = tokenizer size rounded up to a multiple of 64 (room to grow)
-    # Heads
     with_reward_head: bool = False  # stage 3 adds F_reward
-    reward_head_hidden: int = 128
-    # Stage 1 on fused map+observation tokens (trains G_H and F too) instead of map tokens alone.
-    map_understanding_with_obs: bool = False
-    # E_map trains in stages 2 and 3 too. The paper freezes it after stage 1; at a small stage 1 (or
-    # none) a frozen E_map is a fixed random projection of the map, and the action loss cannot shape it.
-    train_map_encoder: bool = False
 
     def validate(self) -> None:
         for name in (
@@ -220,7 +176,8 @@ class MUVLANetwork(nn.Module):
                 raise ValueError(f"{name} {getattr(cfg, name)} does not divide the {grid}x{grid} token grid")
         self.n_current_tokens = (grid // cfg.current_obs_pool) ** 2
         self.map_encoder = (
-            MapEncoder(
+            build_map_encoder(
+                cfg.map_encoder,
                 cfg.map_image_size,
                 cfg.map_patch_size,
                 cfg.map_dim,

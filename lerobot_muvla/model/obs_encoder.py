@@ -15,10 +15,11 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
+from lerobot_muvla.model.settings import DEFAULT_OBS_ENCODER
+
 SHIPPED_OBS_ENCODER = (
     Path(__file__).resolve().parent.parent / "assets" / "obs_encoder" / "obs_encoder.safetensors"
 )
-DEFAULT_OBS_ENCODER = "muvla_cnn"
 _METADATA_KEY = "muvla_obs_encoder"
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
 _IMAGENET_STD = (0.229, 0.224, 0.225)
