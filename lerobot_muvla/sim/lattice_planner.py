@@ -245,51 +245,84 @@ def plan_actions_reference(
     max_expansions: int = 400_000,
     weight: float = 1.0,
 ) -> list[int] | None:
-    """The pure-Python search plan_actions reproduces (its specification, kept for the tests)."""
+    """The pure-Python search plan_actions reproduces (its specification, kept for the tests):
+    lattice_search on the true grid, states keyed by 5 cm cell, the goal's geodesic field as the
+    heuristic and the goal test."""
     field = nav.distance_field(goal)
-    cell, step, turn = nav.cell, forward_step, turn_angle
+    cell = nav.cell
     rows, cols = field.shape
-    # Headings are multiples of the turn angle away from the current yaw.
-    yaw0 = yaw
-    cos_h = [math.cos(yaw0 + k * turn) for k in range(N_HEADINGS)]
-    sin_h = [math.sin(yaw0 + k * turn) for k in range(N_HEADINGS)]
 
-    def h(x: float, y: float) -> float:
-        r, c = int(y // cell), int(x // cell)
-        return field[r, c] / step
+    def key_of(px: float, py: float, k: int) -> tuple[int, int, int] | None:
+        r, c = int(py // cell), int(px // cell)
+        return (r, c, k) if 0 <= r < rows and 0 <= c < cols else None
 
-    start = (x, y, 0)
-    start_key = (int(y // cell), int(x // cell), 0)
-    parents: dict[tuple, tuple] = {start_key: (None, None, start)}
+    actions = lattice_search(
+        (x, y),
+        [forward_step * math.cos(yaw + k * turn_angle) for k in range(N_HEADINGS)],
+        [forward_step * math.sin(yaw + k * turn_angle) for k in range(N_HEADINGS)],
+        key_of=key_of,
+        forward_free=lambda px, py, nx, ny, k: segment_free(nav.navigable, px, py, nx, ny, cell),
+        cost_to_go=lambda px, py: weight * (field[int(py // cell), int(px // cell)] / forward_step),
+        at_goal=lambda px, py, key: field[key[0], key[1]] <= goal_radius,
+        max_expansions=max_expansions,
+        start_key=(int(y // cell), int(x // cell), 0),
+    )
+    return None if actions is None else [*actions, ACTION_STOP]
+
+
+def lattice_search(
+    start: tuple[float, float],
+    step_a: list[float],
+    step_b: list[float],
+    key_of,
+    forward_free,
+    cost_to_go,
+    at_goal,
+    max_expansions: int,
+    start_key: tuple | None = None,
+) -> list[int] | None:
+    """A* over (position, heading) states of the action lattice; the actions (no STOP) to the first
+    state ``at_goal`` pops, or None. Both lattice planners run it: the oracle's reference on the
+    true grid (above) and the agents' on their own map (agents/lattice.py).
+
+    Positions (a, b) stay continuous; heading k moves by (step_a[k], step_b[k]) and the turns step k
+    by one either way (len(step_a) headings). ``key_of(a, b, k)`` deduplicates states (None: off
+    the grid, never entered); a forward move costs 1, a turn TURN_COST; ``cost_to_go(a, b)`` is the
+    heuristic in forward moves. A key is pushed again only with a strictly smaller g, so the heap's
+    (f, g, key) entries never tie and the pop order is the tuples' order.
+    """
+    n_headings = len(step_a)
+    a, b = start
+    start_key = key_of(a, b, 0) if start_key is None else start_key
+    parents: dict[tuple, tuple | None] = {start_key: None}
     g_cost = {start_key: 0.0}
-    heap = [(weight * h(x, y), 0.0, start_key, start)]
+    heap = [(cost_to_go(a, b), 0.0, start_key, a, b, 0)]
     expansions = 0
     while heap and expansions < max_expansions:
-        _, g, key, (x, y, k) = heapq.heappop(heap)
-        if g > g_cost.get(key, math.inf):
+        _, g, key, a, b, k = heapq.heappop(heap)
+        if g > g_cost[key]:
             continue
         expansions += 1
-        r, c = key[0], key[1]
-        if field[r, c] <= goal_radius:
-            actions = [ACTION_STOP]
-            while parents[key][0] is not None:
-                key, action = parents[key][0], parents[key][1]
-                actions.append(action)
+        if at_goal(a, b, key):
+            actions = []
+            while parents[key] is not None:
+                key, act = parents[key]
+                actions.append(act)
             return actions[::-1]
         successors = [
-            (ACTION_TURN_LEFT, x, y, (k + 1) % N_HEADINGS),
-            (ACTION_TURN_RIGHT, x, y, (k - 1) % N_HEADINGS),
+            (ACTION_TURN_LEFT, a, b, (k + 1) % n_headings, TURN_COST),
+            (ACTION_TURN_RIGHT, a, b, (k - 1) % n_headings, TURN_COST),
         ]
-        nx, ny = x + step * cos_h[k], y + step * sin_h[k]
-        if segment_free(nav.navigable, x, y, nx, ny, cell):
-            successors.append((ACTION_MOVE_FORWARD, nx, ny, k))
-        for action, sx, sy, sk in successors:
-            skey = (int(sy // cell), int(sx // cell), sk)
-            if not (0 <= skey[0] < rows and 0 <= skey[1] < cols):
+        na, nb = a + step_a[k], b + step_b[k]
+        if forward_free(a, b, na, nb, k):
+            successors.append((ACTION_MOVE_FORWARD, na, nb, k, 1.0))
+        for act, sa, sb, sk, cost in successors:
+            skey = key_of(sa, sb, sk)
+            if skey is None:
                 continue
-            ng = g + (1.0 if action == ACTION_MOVE_FORWARD else TURN_COST)
+            ng = g + cost
             if ng < g_cost.get(skey, math.inf):
                 g_cost[skey] = ng
-                parents[skey] = (key, action, (sx, sy, sk))
-                heapq.heappush(heap, (ng + weight * h(sx, sy), ng, skey, (sx, sy, sk)))
+                parents[skey] = (key, act)
+                heapq.heappush(heap, (ng + cost_to_go(sa, sb), ng, skey, sa, sb, sk))
     return None
