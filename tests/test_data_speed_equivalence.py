@@ -1,8 +1,8 @@
 """The fast collection path records exactly what the straightforward one does.
 
 run_episode shares a map-building demonstrator's map, caches each category's components between
-frames, casts the sector rays in one call, writes facts JSON without dataclasses.asdict and deflates
-at level 1. Here each recorded episode is replayed action by action in a fresh env through the
+frames, summarises the trajectory pose by pose, writes facts JSON without dataclasses.asdict and
+deflates at level 1. Here each recorded episode is replayed action by action in a fresh env through the
 plain pipeline (own SemanticMapper, EgoMapRenderer, mapping.mapper_facts, map_description,
 generate_cot, json.dumps(asdict)) and every frame must match bit for bit; the episode file must
 read back as what np.savez_compressed would have stored.
@@ -12,11 +12,13 @@ import json
 import math
 from dataclasses import asdict
 
+import cv2
 import numpy as np
 import pytest
 
 from lerobot_muvla.agents import make_agent
 from lerobot_muvla.agents.l3mvn import L3MVNAgent
+from lerobot_muvla.constants import CATEGORIES
 from lerobot_muvla.data.episode_runner import run_episode, shared_mapper
 from lerobot_muvla.data.mapstream import MapConfig, MapStream
 from lerobot_muvla.data.plan import house_episodes
@@ -25,7 +27,16 @@ from lerobot_muvla.data.trajectory import load_trajectory, save_trajectory
 from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
 from lerobot_muvla.mapping import EgoMapRenderer, SemanticMapper, generate_cot, map_description, mapper_facts
 from lerobot_muvla.mapping.egomap import arrow_mask
-from lerobot_muvla.mapping.facts import view_radius_m
+from lerobot_muvla.mapping.facts import (
+    MERGE_RADIUS_CELLS,
+    TrajectoryFact,
+    TrajectorySummary,
+    direction_of,
+    find_objects,
+    summarize_trajectory,
+    view_radius_m,
+)
+from lerobot_muvla.mapping.grid import CH_CATEGORY0
 from lerobot_muvla.mapping.palette import AGENT_COLOR, PALETTE
 
 
@@ -43,7 +54,8 @@ def _env(steps: int = 60) -> ObjectNavEnv:
 
 
 def _replay_reference(env: ObjectNavEnv, slot: int, actions: np.ndarray) -> dict[str, list]:
-    """The plain recorder: an independent mapper fed the same frames, the slow facts and asdict."""
+    """The plain recorder: an independent mapper fed the same frames, facts from its whole
+    trajectory without the component cache, and asdict."""
     c = MapConfig()
     mapper = SemanticMapper(
         1, map_size=c.map_size, image_height=c.sensor_height, image_width=c.sensor_width,
@@ -199,11 +211,96 @@ def _reference_actions_text(actions, max_runs):
     return f"Actions: {body}."
 
 
+def _reference_summarize_trajectory(poses: np.ndarray) -> TrajectoryFact:
+    """Runs of forward motion and of turning over the whole pose sequence at once."""
+    poses = np.asarray(poses, np.float64).reshape(-1, 3)
+    segments: list[list] = []
+    total = 0.0
+    for a, b in zip(poses[:-1], poses[1:], strict=True):
+        step = math.hypot(b[0] - a[0], b[1] - a[1])
+        turn = math.degrees(math.atan2(math.sin(b[2] - a[2]), math.cos(b[2] - a[2])))
+        if step > 1e-3:
+            total += step
+            if segments and segments[-1][0] == "forward":
+                segments[-1][1] += step
+            else:
+                segments.append(["forward", step])
+        if abs(turn) > 1e-3:
+            if segments and segments[-1][0] == "turn":
+                segments[-1][1] += turn
+            else:
+                segments.append(["turn", turn])
+    start_d, start_dir = 0.0, "ahead"
+    if len(poses):
+        x, y, yaw = poses[-1]
+        sx, sy = poses[0][0] - x, poses[0][1] - y
+        start_d = math.hypot(sx, sy)
+        start_dir = direction_of(math.atan2(sy, sx) - yaw) if start_d > 1e-6 else "ahead"
+    return TrajectoryFact(
+        steps=max(len(poses) - 1, 0),
+        distance_m=round(total, 3),
+        segments=tuple((k, round(v, 3)) for k, v in segments),
+        start_distance_m=round(start_d, 3),
+        start_direction=start_dir,
+    )
+
+
+def _reference_find_objects(semantic_map, pose, cell_size, bounds) -> list[tuple[str, float, float]]:
+    """find_objects as a full scan: every category channel of the window, labelled whole, the
+    nearest cell of each component picked by a stable lexsort."""
+    m = semantic_map.shape[1]
+    r0, r1, c0, c1 = bounds
+    x, y, yaw = (float(v) for v in pose)
+    kernel = np.ones((2 * MERGE_RADIUS_CELLS + 1,) * 2, np.uint8)
+    found = []
+    for c, name in enumerate(CATEGORIES):
+        window = semantic_map[CH_CATEGORY0 + c, r0:r1, c0:c1] > 0
+        if not window.any():
+            continue
+        _, comp = cv2.connectedComponents(cv2.dilate(window.astype(np.uint8), kernel), connectivity=8)
+        rows, cols = np.nonzero(window)
+        ids = comp[rows, cols]
+        px = (cols + c0 - m // 2 + 0.5) * cell_size - x
+        py = (rows + r0 - m // 2 + 0.5) * cell_size - y
+        dist = np.hypot(px, py)
+        order = np.lexsort((dist, ids))
+        for i in order[np.flatnonzero(np.r_[True, ids[order][1:] != ids[order][:-1]])]:
+            bearing = math.atan2(py[i], px[i]) - yaw
+            found.append((name, float(dist[i]), math.atan2(math.sin(bearing), math.cos(bearing))))
+    return found
+
+
+def test_find_objects_equals_the_full_scan_on_episode_maps():
+    """find_objects (category cells from the label layer, each category labelled in its own box,
+    components cached between frames) finds what a scan of every channel of the window finds."""
+    env, stream = _env(60), MapStream()
+    agent = make_agent("oracle")
+    rng = np.random.default_rng(5)
+    frames = with_objects = 0
+    for slot in (0, 1):
+        obs, _ = env.reset(options={"episode_index": slot})
+        agent.reset(env.sim)
+        stream.reset()
+        cache: dict = {}
+        done = False
+        while not done:
+            stream.update(obs["depth"], obs["semantic"], obs["agent_pos"])
+            mapper = stream.mapper
+            pose, bounds = mapper.trajectory(0)[-1], mapper.bounds(0)
+            expected = _reference_find_objects(mapper.map[0], pose, mapper.cell_size, bounds)
+            for labels, kept in ((mapper.labels[0], cache), (None, None)):
+                assert find_objects(mapper.map[0], pose, mapper.cell_size, bounds, labels, kept) == expected
+            frames, with_objects = frames + 1, with_objects + bool(expected)
+            action = agent.act(obs) if rng.random() < 0.8 else int(rng.integers(1, 4))
+            obs, _, term, trunc, _ = env.step(np.array([action], np.float32))
+            done = term or trunc
+    assert frames > 40 and with_objects > 20
+
+
 def test_text_fast_paths_equal_the_full_scans():
-    """recent_moves and actions_text read only the end of the history; the texts stay the same."""
-    from lerobot_muvla.data.fastfacts import TrajectorySummary
+    """recent_moves and actions_text read only the end of the history, the trajectory summary is
+    fed pose by pose; the texts stay the same."""
     from lerobot_muvla.mapping.describe import actions_text, recent_moves
-    from lerobot_muvla.mapping.facts import summarize_trajectory
 
     rng = np.random.default_rng(11)
     for trial in range(300):
@@ -225,6 +322,7 @@ def test_text_fast_paths_equal_the_full_scans():
             summary.add(pose)
             if i % 17 == 0 or i == len(poses) - 1:
                 t = summary.fact()
+                assert t == _reference_summarize_trajectory(poses[: i + 1])
                 assert t == summarize_trajectory(poses[: i + 1])
                 for k in (4, 1, 2, 0, -1, 50):
                     assert recent_moves(t, k) == _reference_recent_moves(t, k)

@@ -15,9 +15,8 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 from lerobot_muvla.constants import CAMERA_HEIGHT, HFOV_DEG, MAX_DEPTH, MIN_DEPTH
-from lerobot_muvla.data.fastfacts import TrajectorySummary, facts_json, fast_mapper_facts
 from lerobot_muvla.mapping import EgoMapRenderer, SemanticMapper, generate_cot, map_description
-from lerobot_muvla.mapping.facts import MapFacts, view_radius_m
+from lerobot_muvla.mapping.facts import MapFacts, TrajectorySummary, facts_json, mapper_facts, view_radius_m
 
 # What decides the map a SemanticMapper builds from a frame sequence (mapping/mapper.py).
 _MAPPER_SETTINGS = (
@@ -82,7 +81,7 @@ class MapStream:
         )
         self.renderer = EgoMapRenderer(crop_m=c.crop_m, size=c.image_size)
         self.summaries = [TrajectorySummary() for _ in range(num_envs)]
-        self._caches: list[dict] = [{} for _ in range(num_envs)]  # fastfacts' per-map component cache
+        self._caches: list[dict] = [{} for _ in range(num_envs)]  # find_objects' per-map component cache
         self.goals: list[str | None] = [None] * num_envs  # drawn only with config.mark_goal
         self._source: SemanticMapper | None = None  # a followed mapper (update_from), until reset
         self._settings = mapper_settings(self.mapper)
@@ -163,8 +162,8 @@ class MapStream:
         """Structured facts of one env's map at its latest pose (what I_t and the CoT state):
         objects only within view_radius, so that the texts say what the map image shows."""
         mapper = self._source if self._source is not None else self.mapper
-        return fast_mapper_facts(
-            mapper, self.summaries[env_id], env_id, goal, self._caches[env_id], self.view_radius
+        return mapper_facts(
+            mapper, env_id, goal, self.view_radius, self.summaries[env_id], self._caches[env_id]
         )
 
     @staticmethod
