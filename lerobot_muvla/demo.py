@@ -1,57 +1,45 @@
-"""``make demo``: the project's main job, end to end on what exists today.
+"""``make demo``: the project's main job, end to end, as the smallest profile of the reproduce pipeline.
 
-1. evaluate the non-learned agents (random, FBE, L3MVN-style, oracle) on pinned val episodes;
-2. collect a small mixed-quality demonstration set on train houses (dataset_scripts/collect.py);
-3. build the three stage datasets (dataset_scripts/build_stages.py);
-4. train MUVLA's three stages briefly, in order, with ``muvla-train`` (three ``lerobot-train`` runs,
+``policies/demo.json`` is a profile of ``python -m lerobot_muvla.reproduce``, run here step by step
+with the same commands (resumable: a rerun skips what is complete; a new --out starts afresh):
+1. collect a small mixed-quality demonstration set on train houses (dataset_scripts/collect.py);
+2. build the three stage datasets (dataset_scripts/build_stages.py);
+3. train MUVLA's three stages briefly, in order, with ``muvla-train`` (three ``lerobot-train`` runs,
    each continuing the previous checkpoint);
-5. evaluate the stage-2 and stage-3 checkpoints with ``muvla-eval --checkpoint`` on the same episodes;
-6. evaluate the shipped navigator (``checkpoints/muvla_objectnav``) on the same episodes and record
-   one of its episodes;
-then print an SR / SPL table with MUVLA rows and write top-down pictures and episode videos.
-The brief training is a smoke run of the real pipeline, not a trained navigator: its MUVLA rows are
-what a few hundred steps on a few thousand frames give. The shipped checkpoint is the trained one
-(its model card, checkpoints/muvla_objectnav/README.md, says how it was made).
+4. evaluate the non-learned agents (random, FBE, L3MVN-style, oracle), the smoke run's stage-2 and
+   stage-3 checkpoints and the shipped navigator (``checkpoints/muvla_objectnav``) with
+   ``muvla-eval`` on the same pinned val episodes, and write the report (OUT/RESULTS.md);
+then record the oracle's and the shipped navigator's play of one episode (top-down pictures and
+videos) and print an SR / SPL table. The brief training is a smoke run of the real pipeline, not a
+trained navigator: its MUVLA rows are what a few hundred steps on a few thousand frames give. The
+shipped checkpoint is the trained one (its model card, checkpoints/muvla_objectnav/README.md, says
+how it was made).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import shutil
-import sys
 import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+PROFILE = REPO / "policies" / "demo.json"
 SHIPPED = REPO / "checkpoints" / "muvla_objectnav"
 NOT_IN_THE_DEMO = [
     "the ablations (muvla-train --list) and the longer runs of docs/RESULTS.md (make reproduce)",
     "hub push / pull (dataset_scripts/push.py, docs/hub.md)",
 ]
-
-
-def _run(cmd: list[str], log: Path) -> None:
-    """Run a pipeline command, its output in a log file and its latest line echoed every 15 s as
-    progress; fail loudly with the log's tail."""
-    from lerobot_muvla.subprocess_runner import SubprocessRunner
-
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1", "OMP_WAIT_POLICY": "PASSIVE"}
-    print("    $ " + " ".join(cmd), flush=True)
-    log.unlink(missing_ok=True)  # the runner appends; a rerun's log starts afresh
-    rc = SubprocessRunner(every_s=15.0, throttle_lines=True)(cmd, log=log, env=env, cwd=REPO)
-    if rc != 0:
-        tail = log.read_text().splitlines()[-15:]
-        raise SystemExit(f"demo: command failed (rc {rc}), log {log}:\n" + "\n".join(tail))
-
-
-def _eval_checkpoint(ckpt: Path, n_episodes: int, folder: Path) -> dict:
-    """muvla-eval on the first ``n_episodes`` pinned val episodes (log beside ``folder``); its summary."""
-    muvla_eval = Path(sys.executable).parent / "muvla-eval"
-    cmd = [str(muvla_eval), "--checkpoint", str(ckpt), "--episodes", str(n_episodes), "--json", "--out", str(folder)]
-    _run(cmd, folder.with_suffix(".log"))
-    return json.loads((folder / "summary.json").read_text())
+# Table rows: the eval folder's name under OUT/eval/<split>/, and its label.
+ROWS = (
+    ("random", "random"),
+    ("fbe", "fbe"),
+    ("l3mvn", "l3mvn"),
+    ("oracle", "oracle"),
+    ("muvla_stage1_stage2", "muvla 1+2 (smoke run)"),
+    ("muvla_full", "muvla 1+2+3 (smoke run)"),
+    ("muvla_shipped", "muvla (shipped checkpoint)"),
+)
 
 
 def _record_episode(episode, out_dir: Path, agent=None, name: str = "oracle") -> dict:
@@ -89,118 +77,36 @@ def _record_episode(episode, out_dir: Path, agent=None, name: str = "oracle") ->
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="muvla-demo", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="outputs/demo")
-    p.add_argument("--episodes", type=int, default=30, help="pinned val episodes per agent")
-    p.add_argument("--demos", type=int, default=16, help="demonstration episodes to collect")
-    p.add_argument(
-        "--train-steps",
-        type=int,
-        default=200,
-        help="lerobot-train steps of stage 2; stage 1 runs a fifth of them (its text targets cost ~5x a "
-        "BC sample), stage 3 half",
-    )
+    p.add_argument("--profile", default=str(PROFILE), help="a reproduce profile (default policies/demo.json)")
     args = p.parse_args(argv)
-    from lerobot_muvla.agents import make_agent
-    from lerobot_muvla.eval.run import evaluate, write_rows
+    from lerobot_muvla.eval.policy_agent import PolicyAgent
+    from lerobot_muvla.reproduce import Plan, execute, load_profile
     from lerobot_muvla.sim.episodes import load_episodes, pinned_episode_file
-    from lerobot_muvla.sim.metrics import aggregate
+    from lerobot_muvla.subprocess_runner import SubprocessRunner
 
     t0 = time.perf_counter()
-    out = Path(args.out).resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    py = sys.executable
-    episodes = load_episodes(pinned_episode_file("val"))[: args.episodes]
-
     if not (SHIPPED / "model.safetensors").is_file():
         raise SystemExit(f"demo: the shipped checkpoint {SHIPPED} is missing (a partial clone?)")
-    print(f"[1/6] evaluating agents on {len(episodes)} pinned val episodes", flush=True)
-    table = {}
-    for name in ("random", "fbe", "l3mvn", "oracle"):
-        rows = evaluate(make_agent(name, seed=0), episodes)
-        table[name] = {"agent": name, **aggregate(rows)}
-        write_rows(out / f"eval_{name}", rows, table[name])
+    plan = Plan(load_profile(args.profile), args.out)
+    out, spec = plan.out, plan.profile.eval
+    split = spec.agent_splits[0]
+    if execute(plan, runner=SubprocessRunner(every_s=15.0, throttle_lines=True)) != 0:
+        raise SystemExit(f"demo: a step failed; its log is under {out}/logs/ (rerun to resume)")
 
-    print(f"[2/6] collecting {args.demos} mixed-quality demonstrations on train houses", flush=True)
-    traj = out / "trajectories"
-    _run(
-        [
-            py,
-            "dataset_scripts/collect.py",
-            "--out",
-            str(traj),
-            "--episodes",
-            str(args.demos),
-            "--episodes-per-house",
-            "4",
-            "--seed",
-            "0",
-            "--no-progress",
-        ],
-        out / "collect.log",
-    )
-
-    print("[3/6] building the three stage datasets", flush=True)
-    stages = out / "stages"
-    _run(
-        [
-            py,
-            "dataset_scripts/build_stages.py",
-            "--trajectories",
-            str(traj),
-            "--out",
-            str(stages),
-            "--overwrite",
-            "--no-progress",
-        ],
-        out / "build_stages.log",
-    )
-
-    steps = {1: max(args.train_steps // 5, 1), 2: args.train_steps, 3: max(args.train_steps // 2, 1)}
-    print(
-        f"[4/6] training MUVLA stages 1, 2, 3 with muvla-train ({steps[1]} / {steps[2]} / {steps[3]} steps)",
-        flush=True,
-    )
-    from lerobot_muvla.reproduce import write_recipes
-
-    recipes = out / "recipes"
-    write_recipes(REPO / "policies", recipes, steps)
-    train = out / "train"
-    shutil.rmtree(train, ignore_errors=True)  # a fresh demo, not a resumed one
-    _run(
-        [
-            str(Path(py).parent / "muvla-train"),
-            f"--data={stages}",
-            f"--output-root={train}",
-            f"--recipes={recipes}",
-            "--",
-            "--batch_size=16",
-            "--log_freq=50",
-        ],
-        out / "train.log",
-    )
-
-    print(
-        "[5/6] evaluating the smoke-run checkpoints with the same metrics; recording an oracle episode",
-        flush=True,
-    )
-    checkpoints = {}
-    for n, name in ((2, "behavior_cloning"), (3, "reward_amplification")):
-        ckpt = train / "full" / f"stage{n}_{name}"
-        checkpoints[n] = str(ckpt)
-        label = "muvla 1+2 (smoke run)" if n == 2 else "muvla 1+2+3 (smoke run)"
-        table[label] = _eval_checkpoint(ckpt, len(episodes), out / f"eval_muvla_stage{n}")
+    episodes = load_episodes(pinned_episode_file(split))[: spec.episodes]
     longest = max(episodes, key=lambda e: e.geodesic_distance)  # the most to look at
+    print(f"recording the oracle's and the shipped navigator's play of {longest.episode_id}", flush=True)
     media = _record_episode(longest, out)
-
-    print(f"[6/6] evaluating the shipped navigator {SHIPPED.relative_to(REPO)}; recording its episode", flush=True)
-    table["muvla (shipped checkpoint)"] = _eval_checkpoint(SHIPPED, len(episodes), out / "eval_muvla_shipped")
-    from lerobot_muvla.eval.policy_agent import PolicyAgent
-
     media["navigator"] = _record_episode(longest, out, PolicyAgent(SHIPPED), "muvla_shipped")
-    checkpoints["shipped"] = str(SHIPPED)
 
+    table = {}
+    for folder, label in ROWS:
+        summary = out / "eval" / split / folder / "summary.json"
+        if summary.is_file():
+            table[label] = json.loads(summary.read_text())
     print()
     print(
-        f"| agent                      | SR    | SPL   | SoftSPL | DTG (m) |   ({len(episodes)} val episodes)"
+        f"| agent                      | SR    | SPL   | SoftSPL | DTG (m) |   ({len(episodes)} {split} episodes)"
     )
     print("|----------------------------|-------|-------|---------|---------|")
     for name, s in table.items():
@@ -210,22 +116,28 @@ def main(argv: list[str] | None = None) -> int:
     print("Not in the demo:")
     for item in NOT_IN_THE_DEMO:
         print(f"  - {item}")
+    results, _ = plan.report_paths()
     summary = {
         "results": table,
         "media": media,
-        "datasets": str(stages),
-        "checkpoints": checkpoints,
+        "report": str(results),
+        "datasets": str(out / "stages"),
+        "checkpoints": {
+            "stage2": str(plan.final_run("stage1_stage2")) if "stage1_stage2" in plan.profile.ablations else None,
+            "stage3": str(plan.final_run("full")),
+            "shipped": str(SHIPPED),
+        },
         "out": str(out),
         "seconds": round(time.perf_counter() - t0, 1),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print(
-        f"\nOutputs in {out}/: eval_*/ (per-episode JSONL), trajectories/, stages/stage{{1,2,3}}/, train/full/,"
+        f"\nOutputs in {out}/: eval/{split}/*/ (per-episode JSONL), traj/, stages/stage{{1,2,3}}/, runs/full/,"
     )
     shipped = media["navigator"]
     print(
-        f"  {Path(media['topdown_png']).name}, {Path(media['video']).name}, {Path(shipped['topdown_png']).name}, "
-        f"{Path(shipped['video']).name}, *.log, summary.json"
+        f"  RESULTS.md, images/, {Path(media['topdown_png']).name}, {Path(media['video']).name}, "
+        f"{Path(shipped['topdown_png']).name}, {Path(shipped['video']).name}, logs/, timings.json, summary.json"
     )
     print(json.dumps(summary))
     return 0

@@ -19,7 +19,8 @@ Output tree (the report reads it)::
     OUT/stages_heldout/stage1                        build_stages.py on the held-out houses
     OUT/runs/<ablation>/stage<N>_<name>/             muvla-train (command.txt in OUT/runs/<ablation>/)
     OUT/runs/navigator/dagger/round<r>/              muvla-train's DAgger rounds of the navigator
-    OUT/eval/<split>/<agent | muvla_<ablation>>/     muvla-eval: summary.json, episodes.jsonl, command.txt
+    OUT/eval/<split>/<agent | muvla_<name>>/         muvla-eval: summary.json, episodes.jsonl, command.txt
+                                                     (<name>: an ablation, or an eval.checkpoints entry)
     OUT/map_understanding/<ablation>.json            the stage-1 map check
     OUT/recipes/                                     recipe copies when the profile changes stage steps
     OUT/logs/<step>.log, OUT/timings.json, OUT/profile.json
@@ -93,6 +94,9 @@ class EvalSpec:
     main_splits: list[str]
     ablation_splits: list[str]
     device: str = "cpu"
+    # name -> checkpoint folder (repository-relative): evaluated as muvla_<name> on agent_splits,
+    # beside the agents, e.g. {"shipped": "checkpoints/muvla_objectnav"}; nothing is trained for them.
+    checkpoints: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass
@@ -218,6 +222,7 @@ def load_profile(path: str | os.PathLike) -> Profile:
         main_splits=ev.names("main_splits", EVAL_SPLITS, list(EVAL_SPLITS)),
         ablation_splits=ev.names("ablation_splits", EVAL_SPLITS, ["val"]),
         device=ev.get("device", str, "cpu"),
+        checkpoints=ev.get("checkpoints", dict, {}),
     )
     mu = _Reader(path, "map_understanding", top.get("map_understanding", dict, {}))
     env = top.get("env", dict, {})
@@ -253,6 +258,16 @@ def load_profile(path: str | os.PathLike) -> Profile:
 
 def _check_profile(p: Profile) -> None:
     known = load_ablations(p.recipes)
+    for name, folder in p.eval.checkpoints.items():
+        if not re.fullmatch(r"[A-Za-z0-9_]+", name) or not isinstance(folder, str):
+            raise ProfileError(
+                f"{p.path}: eval.checkpoints.{name} = {folder!r}: expected a name of letters, digits and _ "
+                "mapped to a checkpoint folder"
+            )
+        if name in p.ablations:
+            raise ProfileError(f"{p.path}: eval.checkpoints.{name} has the name of an ablation of the profile")
+        if not (REPO / folder / "config.json").is_file():
+            raise ProfileError(f"{p.path}: eval.checkpoints.{name} = {folder!r}: no {folder}/config.json here")
     unknown = [a for a in p.ablations if a not in known]
     if unknown:
         raise ProfileError(f"{p.path}: ablations {unknown} are not in {p.recipes / ABLATIONS_FILE}")
@@ -574,6 +589,13 @@ class Plan:
                 cmd += ["--out", self.arg(folder)]
                 self._add(EvalStep, f"eval/{split}/muvla_{name}", "eval", cmd, folder, [f"train/{name}"],
                           episodes=ev.episodes)  # fmt: skip
+        for name, checkpoint in ev.checkpoints.items():
+            for split in ev.agent_splits:
+                folder = out / "eval" / split / f"muvla_{name}"
+                cmd = [self.exe(_bin("muvla-eval")), "--checkpoint", self.arg(REPO / checkpoint)]
+                cmd += ["--device", ev.device, "--split", split, "--episodes", ev.episodes, "--seed", ev.seed]
+                cmd += ["--json", "--out", self.arg(folder)]
+                self._add(EvalStep, f"eval/{split}/muvla_{name}", "eval", cmd, folder, episodes=ev.episodes)
         for name in p.map_ablations:
             ckpt = checkpoint_of(stage_dir(out / "runs", name, 1))
             target = out / "map_understanding" / f"{name}.json"

@@ -15,11 +15,12 @@ import pytest
 from PIL import Image
 
 from lerobot_muvla.report import cli, figures, targets
-from lerobot_muvla.report.results import OutTree
+from lerobot_muvla.report.results import REPO, OutTree
 from lerobot_muvla.sim.episodes import load_episodes, pinned_episode_file
 from lerobot_muvla.sim.metrics import aggregate
 
 N = 20
+POLICIES = REPO / "policies"
 # name -> (SR, SPL) on val: the rows below realise exactly these means.
 VAL = {
     "random": (0.0, 0.0),
@@ -104,6 +105,8 @@ def make_tree(out: Path) -> None:
         json.dumps({"episodes": 240, "frames": 19000, "success": 0.8})
     )
     (traj / "command.txt").write_text("python dataset_scripts/collect.py --out OUT/traj --episodes 240\n")
+    profile = {"profile_file": str(POLICIES / "reproduce_small.json"), "profile": {"name": "small"}}
+    (out / "profile.json").write_text(json.dumps(profile))
     (out / "map_understanding").mkdir()
     doc = {"n_frames": 50, "conditions": MAP, "command": "python -m lerobot_muvla.eval.map_understanding X"}
     (out / "map_understanding" / "full.json").write_text(json.dumps(doc))
@@ -149,6 +152,7 @@ def test_commands_name_paths_relative_to_out_or_the_repository(report):
     assert str(out) not in text and sys.executable not in text
     assert "python -m lerobot_muvla.eval.cli --agent fbe --split val" in text
     assert "--seed 0 --out OUT/eval/val/fbe" in text
+    assert "Profile: `policies/reproduce_small.json` (`small`)" in text
 
 
 def test_portable_command_rewrites_each_kind_of_path(tmp_path):

@@ -42,13 +42,22 @@ def test_dry_run_full_profile_lists_every_step(tmp_path, capsys):
     # from the checkpoint of its DAgger round.
     assert "--mix fbe=0.5,l3mvn=0.5 --episodes-per-house 10 --first-house 0 --mark-goal" in text
     assert "/stages/navigator --stages stage2" in text
-    assert "--checkpoint " + str(tmp_path / "full" / "runs" / "navigator" / "dagger" / "round1" / "train") in text
+    assert (
+        "--checkpoint " + str(tmp_path / "full" / "runs" / "navigator" / "dagger" / "round1" / "train")
+        in text
+    )
     assert "eval/val_open_plan/muvla_no_map" not in text  # ablations on val only
     for name in ("full", "no_cot", "no_description", "no_description_no_stage3"):
         assert f"map_understanding/{name}: would run" in text
     assert "lerobot_muvla.report" in text and "--results docs/RESULTS.md" in text
-    # collect, build, train, agents, MUVLA evaluations (the navigator on 3 splits, full on 2), map, report
-    assert text.count("would run") == 3 + 5 + 16 + 12 + (3 + 2 + 14) + 4 + 1
+    for split in ("val", "val_open_plan", "val_large"):  # the shipped checkpoint, beside the agents
+        assert (
+            f"--checkpoint checkpoints/muvla_objectnav --device cpu --split {split} --episodes 500 --seed 0"
+            in text
+        )
+    # collect, build, train, agents, MUVLA evaluations (the navigator on 3 splits, full on 2, the
+    # shipped checkpoint on 3), map, report
+    assert text.count("would run") == 3 + 5 + 16 + 12 + (3 + 2 + 14 + 3) + 4 + 1
 
 
 def test_dry_run_small_profile_uses_a_recipes_copy(tmp_path, capsys):
@@ -60,6 +69,36 @@ def test_dry_run_small_profile_uses_a_recipes_copy(tmp_path, capsys):
     assert f"--recipes {out / 'recipes'} -- --batch_size=16" in text
     assert "reward_instant" not in text
     assert "[23/23] report" in text
+
+
+def test_dry_run_demo_profile_is_the_pipeline_at_its_smallest(tmp_path, capsys):
+    """make demo runs policies/demo.json: every tool of the pipeline once, the shipped checkpoint
+    evaluated beside the smoke run on the same 30 val episodes."""
+    out = tmp_path / "demo"
+    assert R.main(["--profile", str(POLICIES / "demo.json"), "--out", str(out), "--dry-run"]) == 0
+    text = capsys.readouterr().out
+    assert not out.exists()
+    assert "--episodes 16 --seed 0 --episodes-per-house 4" in text
+    assert (
+        "--ablation full" in text and f"--recipes {out / 'recipes'} -- --batch_size=16 --log_freq=50" in text
+    )
+    for name in ("random", "fbe", "l3mvn", "oracle", "muvla_full", "muvla_stage1_stage2", "muvla_shipped"):
+        assert f"eval/val/{name}: would run" in text
+    assert text.count("--episodes 30") == 7 and "val_open_plan" not in text
+    assert "[12/12] report" in text
+
+
+def test_profile_checkpoints_are_checked(tmp_path):
+    for checkpoints, message in (
+        ({"shipped": "checkpoints/nowhere"}, "eval.checkpoints.shipped = 'checkpoints/nowhere': no"),
+        ({"a/b": "checkpoints/muvla_objectnav"}, "eval.checkpoints.a/b"),
+        ({"full": "checkpoints/muvla_objectnav"}, "the name of an ablation"),
+    ):
+        doc = json.loads(_profile(tmp_path).read_text())
+        doc["eval"]["checkpoints"] = checkpoints
+        (tmp_path / "profile.json").write_text(json.dumps(doc))
+        with pytest.raises(R.ProfileError, match=message.replace(".", r"\.")):
+            R.load_profile(tmp_path / "profile.json")
 
 
 def _profile(tmp_path: Path, **changes) -> Path:

@@ -71,6 +71,7 @@ def table1(tree: OutTree) -> str:
     rows = [(AGENT_LABELS[n], n) for n in names] + [
         ("MUVLA 1 + 2 + 3", "muvla_full"),
         ("MUVLA navigator (BC + DAgger)", "muvla_navigator"),
+        ("MUVLA, the shipped checkpoint", "muvla_shipped"),
     ]
     out = []
     for split in EVAL_SPLITS:
@@ -158,7 +159,8 @@ def scale_section(tree: OutTree) -> str:
     profile = tree.profile()
     if profile:
         name = profile.get("profile", {}).get("name", "?")
-        out += [f"Profile: `{profile.get('profile_file')}` (`{name}`), copied to OUT/profile.json.", ""]
+        path = tree.portable(str(profile.get("profile_file")))
+        out += [f"Profile: `{path}` (`{name}`), copied to OUT/profile.json.", ""]
     rows, commands = [], []
     for folder in ("traj", "traj_heldout"):
         c = tree.collection(folder)
