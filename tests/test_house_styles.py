@@ -71,8 +71,8 @@ def test_open_plan_houses_are_connected_and_every_object_approachable(open_house
     for h in open_houses:
         report = check_navigability(h, same_room=True)
         assert report.largest_fraction >= 0.99 and report.unreachable_instances == (), (h.seed, report)
-        _, count = label_components(navigable_mask(h, agent_radius=0.2))
-        assert count == 1, f"house {h.seed}: {count} components at radius 0.2 m"
+        _, count = label_components(navigable_mask(h))  # the simulator's floor, one piece
+        assert count == 1, f"house {h.seed}: {count} navigable components"
         assert set(STYLES["open_plan"].required_kinds) <= {r.kind for r in h.rooms}, h.seed
         assert 110.0 <= h.area <= 290.0 and 2.6 <= h.wall_height <= 3.2
         present |= {CATEGORIES[c] for c in np.unique(h.box_category) if c != STRUCTURE}

@@ -3,10 +3,11 @@
 import dataclasses
 from collections import Counter
 
+import cv2
 import numpy as np
 import pytest
 
-from lerobot_muvla.constants import AGENT_HEIGHT, CATEGORIES, GOAL_CATEGORIES
+from lerobot_muvla.constants import AGENT_HEIGHT, AGENT_RADIUS, CATEGORIES, GOAL_CATEGORIES
 from lerobot_muvla.sim import houses
 from lerobot_muvla.sim.house_checks import (
     check_navigability,
@@ -128,23 +129,25 @@ def test_free_floor_is_connected_and_every_object_is_approachable(sample):
         report = check_navigability(h, same_room=True)
         assert report.largest_fraction >= 0.99, (h.seed, report)
         assert report.unreachable_instances == (), (h.seed, report)
-        # with the navigation grid's own rounding of the radius (4 cells), no sliver at all
-        _, count = label_components(navigable_mask(h, agent_radius=0.2))
-        assert count == 1, f"house {h.seed}: {count} components at radius 0.2 m"
+        # the simulator's navigable floor (navigation.navigable_cells) is one piece: no sliver at all
+        _, count = label_components(navigable_mask(h))
+        assert count == 1, f"house {h.seed}: {count} navigable components"
 
 
-def test_connectivity_agrees_with_scipy(sample):
-    """The brief's recipe, written with scipy only: interior & ~dilate(footprint, 0.18 m), then label."""
+def test_navigability_agrees_with_an_exact_distance_transform(sample):
+    """navigation's rule written with OpenCV's exact L2 distance transform and scipy's labelling: a
+    cell is navigable when its centre lies at least the agent radius from every occupied cell's edge
+    (centre distance minus half a cell)."""
     ndimage = pytest.importorskip("scipy.ndimage")
-    yy, xx = np.mgrid[-4:5, -4:5]
-    disk = xx**2 + yy**2 <= (0.18 / 0.05) ** 2
     for h in sample[:10]:
-        nav = interior_mask(h) & ~ndimage.binary_dilation(footprint_mask(h, 0.0, AGENT_HEIGHT), disk)
-        np.testing.assert_array_equal(nav, navigable_mask(h))
-        labels, count = ndimage.label(nav)
+        occupied = footprint_mask(h, 0.0, AGENT_HEIGHT) | ~interior_mask(h)
+        dist = cv2.distanceTransform((~occupied).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        nav = interior_mask(h) & (dist.astype(np.float64) * 0.05 - 0.025 >= AGENT_RADIUS)
+        np.testing.assert_array_equal(nav, navigable_mask(h))  # centre distances are sqrt(integers): no ties
+        labels, count = ndimage.label(navigable_mask(h))
         sizes = np.bincount(labels.ravel())[1:]
         assert sizes.max() / sizes.sum() >= 0.99, (h.seed, count, sizes.max() / sizes.sum())
-        assert label_components(nav)[1] == count
+        assert label_components(navigable_mask(h))[1] == count
 
 
 def test_the_check_catches_a_blocked_house(sample):

@@ -65,8 +65,8 @@ def test_large_houses_are_connected_and_every_object_approachable(large_houses):
     for h in large_houses:
         report = check_navigability(h, same_room=True)
         assert report.largest_fraction >= 0.99 and report.unreachable_instances == (), (h.seed, report)
-        _, count = label_components(navigable_mask(h, agent_radius=0.2))
-        assert count == 1, f"house {h.seed}: {count} components at radius 0.2 m"
+        _, count = label_components(navigable_mask(h))  # the simulator's floor, one piece
+        assert count == 1, f"house {h.seed}: {count} navigable components"
         assert set(STYLES["large"].required_kinds) <= {r.kind for r in h.rooms}, h.seed
         assert 180.0 <= h.area <= 425.0 and 9 <= len(h.rooms) <= 18, (h.seed, h.area, len(h.rooms))
         assert all(not d.open for d in h.doors)

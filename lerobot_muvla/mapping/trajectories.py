@@ -1,16 +1,15 @@
 """Test trajectories for map accuracy: a random walk and a goal-directed (shortest-path) walk.
 
 Both move like the Habitat agent (0.25 m forward, 30° turns, a blocked move leaves the pose) on a
-navigable grid of the house (interior floor minus obstacles dilated by the agent radius), in WORLD
-coordinates. They exist so the mapper can be checked on realistic viewpoints without depending on
-the navigation module; they are not the project's agents.
+navigable grid of the house (the simulator's: the agent's centre at least its radius from every
+obstacle), in WORLD coordinates. They exist so the mapper can be checked on realistic viewpoints
+without the agents; they are not the project's agents.
 """
 
 from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 import skfmm
 
@@ -19,25 +18,21 @@ from lerobot_muvla.constants import (
     ACTION_STOP,
     ACTION_TURN_LEFT,
     ACTION_TURN_RIGHT,
-    AGENT_HEIGHT,
     AGENT_RADIUS,
     CELL_SIZE,
     FORWARD_STEP,
     TURN_ANGLE_DEG,
 )
-from lerobot_muvla.sim.scene import House, footprint_mask, interior_mask
+from lerobot_muvla.sim.navigation import navigable_cells
+from lerobot_muvla.sim.scene import House
 
 TURN = math.radians(TURN_ANGLE_DEG)
 
 
 def navigable_grid(house: House, agent_radius: float = AGENT_RADIUS, cell: float = CELL_SIZE) -> np.ndarray:
-    """World grid (rows = y, cols = x) of cells where the agent's centre may stand."""
-    occupied = footprint_mask(house, 0.0, AGENT_HEIGHT, cell).astype(np.uint8)
-    r = agent_radius / cell
-    k = int(math.ceil(r))
-    yy, xx = np.mgrid[-k : k + 1, -k : k + 1]
-    disk = ((yy**2 + xx**2) <= r * r).astype(np.uint8)
-    return interior_mask(house, cell) & ~cv2.dilate(occupied, disk).astype(bool)
+    """World grid (rows = y, cols = x) of cells where the agent's centre may stand: the simulator's
+    own rule (sim.navigation.navigable_cells)."""
+    return navigable_cells(house, agent_radius, cell)[2]
 
 
 class GridAgent:

@@ -14,8 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from lerobot_muvla.constants import AGENT_HEIGHT, AGENT_RADIUS, CELL_SIZE, VIEW_POINT_RADIUS
-from lerobot_muvla.sim.scene import House, disk_mask, footprint_mask, interior_mask
+from lerobot_muvla.constants import AGENT_RADIUS, CELL_SIZE, VIEW_POINT_RADIUS
+from lerobot_muvla.sim.navigation import navigable_cells
+from lerobot_muvla.sim.scene import House, disk_mask
 
 
 def disk_offsets(radius_cells: float) -> np.ndarray:
@@ -76,9 +77,9 @@ def label_components(mask: np.ndarray) -> tuple[np.ndarray, int]:
 
 
 def navigable_mask(house: House, agent_radius: float = AGENT_RADIUS, cell: float = CELL_SIZE) -> np.ndarray:
-    """Floor cells where an agent of this radius can stand: interior minus the dilated obstacles."""
-    blocked = footprint_mask(house, 0.0, AGENT_HEIGHT, cell) | ~interior_mask(house, cell)
-    return interior_mask(house, cell) & ~dilate_disk(blocked, agent_radius / cell)
+    """Floor cells where an agent of this radius can stand: navigation's rule (navigable_cells), the
+    cells the episodes and the simulator use."""
+    return navigable_cells(house, agent_radius, cell)[2]
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,22 @@ from lerobot_muvla.sim.scene import STRUCTURE, House, footprint_mask, interior_m
 UNREACHABLE = math.inf
 
 
+def navigable_cells(
+    house: House, agent_radius: float = AGENT_RADIUS, cell: float = CELL_SIZE
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(interior, occupied, navigable) bool grids of a house: the one navigability rule, used by
+    NavGrid (episodes, geodesics, the simulator's moves) and by the house checks.
+
+    Anything the agent's body (floor to its height) could touch occupies its cells. A cell is
+    navigable when the agent's centre can stand there without touching an obstacle: the free space
+    shrunk by the radius (distance from the cell centre to the nearest occupied cell edge at least
+    the radius)."""
+    interior = interior_mask(house, cell)
+    occupied = footprint_mask(house, 0.0, AGENT_HEIGHT, cell) | ~interior
+    free_dist = ndimage.distance_transform_edt(~occupied) * cell - cell / 2
+    return interior, occupied, (free_dist >= agent_radius) & interior
+
+
 class NavGrid:
     """Navigable cells of a house for an agent of a given radius, and distance fields on them."""
 
@@ -34,14 +50,7 @@ class NavGrid:
         self.house = house
         self.cell = cell
         self.agent_radius = agent_radius
-        self.interior = interior_mask(house, cell)
-        # Anything the agent's body (floor to its height) could touch blocks it.
-        self.occupied = footprint_mask(house, 0.0, AGENT_HEIGHT, cell) | ~self.interior
-        # A cell is navigable when the agent's centre can stand there without touching an obstacle:
-        # the free space shrunk by the radius (distance from the cell centre to the nearest occupied
-        # cell edge must exceed the radius).
-        free_dist = ndimage.distance_transform_edt(~self.occupied) * cell - cell / 2
-        self.navigable = (free_dist >= agent_radius) & self.interior
+        self.interior, self.occupied, self.navigable = navigable_cells(house, agent_radius, cell)
         self._fields: dict[int, np.ndarray] = {}
         self._view_points: dict[int, np.ndarray] = {}
         self._object_cells: dict[int, tuple[np.ndarray, np.ndarray]] = {}
