@@ -1,4 +1,4 @@
-"""The third house style ("large") and its harder split val_large (issue 5): valid houses that fit the
+"""The third house style ("large") and its harder split val_large: valid houses that fit the
 agents' map, start rules (>= 4 m, goal not in sight), the pinned file, and the split plumbing. The
 default style and the two older pinned files are guarded by test_house_styles.py / test_episodes.py."""
 

@@ -11,7 +11,7 @@ frontier shows only part of a room.
 
 FrontierHeadPrior is the same head fit on a different question, "is a goal view point within 3 m
 of this frontier?", at the frontiers FBE meets in train houses: it learns that objects of a room
-already looked into, without the goal mapped, speak against that room (docs/agents.md, issue 5).
+already looked into, without the goal mapped, speak against that room (docs/agents.md).
 """
 
 from __future__ import annotations

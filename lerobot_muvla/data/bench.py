@@ -4,7 +4,7 @@ Collects episodes per demonstrator, then a run of the default mix, in one proces
 generation, episode sampling, simulation, mapping, facts and texts, the demonstrator itself and the
 episode file write all included) and reports frames per second overall, per demonstrator and for
 the mix, with milliseconds per frame of each part, and the rate of the recording pipeline without
-the demonstrator's own decisions. Target (issue 6): >= 300 frames/s per core.
+the demonstrator's own decisions. Target: >= 300 frames/s per core.
 
 What is steady state and what is not: a collecting worker pays, once per process, the numba cache
 loads and (L3MVN) the language model import and load plus fitting its heads on 200 train houses

@@ -24,7 +24,7 @@ from lerobot_muvla.constants import CATEGORY_INDEX, GOAL_CATEGORIES, SUCCESS_DIS
 
 # House seeds per split and style: ranges never overlap, so no val house is ever trained on.
 # val_open_plan is the zero-shot split (the paper's Gibson column): another house style, its own
-# seeds, and no training data ever comes from it. val_large (issue 5) is the harder split: the
+# seeds, and no training data ever comes from it. val_large is the harder split: the
 # "large" style (the default style in 180-420 m² houses of 9-18 rooms) and harder starts.
 SPLIT_SEED_RANGES: dict[str, tuple[int, int]] = {
     "train": (0, 100_000),

@@ -237,7 +237,7 @@ OPEN_PLAN = HouseStyle(
     },
 )  # fmt: skip
 
-# A harder in-distribution style (issue 5): the default style's rooms, furniture and looks in bigger
+# A harder in-distribution style: the default style's rooms, furniture and looks in bigger
 # houses with more rooms, so that where to explore matters. The footprint is capped at 22 m a side:
 # the agents' 960-cell (48 m) map is centred on the start, so no house point may lie 24 m or more
 # from it. A few extra room kinds follow the default programme so that 18-room houses are not half
