@@ -20,6 +20,7 @@ from lerobot.optim import AdamWConfig, CosineDecayWithWarmupSchedulerConfig
 
 from lerobot_muvla.constants import STAGES
 from lerobot_muvla.data import features as F
+from lerobot_muvla.data.map_config import MapConfig
 from lerobot_muvla.data.rewards import REWARD_TYPES
 from lerobot_muvla.model.settings import MAP_ENCODERS, NetworkSettings
 
@@ -60,6 +61,8 @@ def _listed(values: tuple[str, ...]) -> str:
     return ", ".join(values)
 
 
+_MAP = MapConfig()  # the map settings' defaults (one home: data/map_config.py)
+
 # The datasets (LeRobotDatasetMetadata) already checked by _check_dataset_being_loaded, with the
 # config settings they were checked for.
 _CHECKED_DATASETS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -67,10 +70,8 @@ _CHECKED_DATASETS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 def _map_fields() -> dict[str, str]:
     """{MapConfig field: MUVLAConfig field}: the policy names each map setting with a map_ prefix
-    (map_size keeps its name). Imported here, not at module level: the config import stays light."""
+    (map_size keeps its name)."""
     import dataclasses
-
-    from lerobot_muvla.data.mapstream import MapConfig
 
     return {
         f.name: f.name if f.name.startswith("map_") else f"map_{f.name}"
@@ -147,15 +148,15 @@ class MUVLAConfig(PreTrainedConfig, NetworkSettings):
 
     # ---- online map (inference processor). Overwritten from the training dataset's meta/muvla.json
     # "map" when a policy is built for a dataset, so lerobot-eval maps exactly as the data were built.
-    map_size: int = 960
-    map_crop_m: float = 8.0
-    map_sensor_width: int = 128
-    map_sensor_height: int = 128
-    map_hfov_deg: float = 79.0
-    map_camera_height: float = 0.88
-    map_min_depth: float = 0.5
-    map_max_depth: float = 5.0
-    map_mark_goal: bool = False
+    map_size: int = _MAP.map_size
+    map_crop_m: float = _MAP.crop_m
+    map_sensor_width: int = _MAP.sensor_width
+    map_sensor_height: int = _MAP.sensor_height
+    map_hfov_deg: float = _MAP.hfov_deg
+    map_camera_height: float = _MAP.camera_height
+    map_min_depth: float = _MAP.min_depth
+    map_max_depth: float = _MAP.max_depth
+    map_mark_goal: bool = _MAP.mark_goal
 
     # ---- normalisation: images IDENTITY (the network normalises inside), state only feeds the
     # mapper (raw pose needed; MEAN_STD allowed, the map step runs before the normaliser), ACTION

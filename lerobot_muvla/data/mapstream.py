@@ -10,11 +10,9 @@ its meta/info.json under "muvla" -> "map" (MapConfig.from_dict reads it back).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
-
 import numpy as np
 
-from lerobot_muvla.constants import CAMERA_HEIGHT, HFOV_DEG, MAX_DEPTH, MIN_DEPTH
+from lerobot_muvla.data.map_config import MapConfig
 from lerobot_muvla.mapping import EgoMapRenderer, SemanticMapper, generate_cot, map_description
 from lerobot_muvla.mapping.facts import MapFacts, TrajectorySummary, facts_json, mapper_facts, view_radius_m
 
@@ -32,36 +30,6 @@ def mapper_settings(mapper: SemanticMapper) -> tuple | None:
     if mapper.noise.active:
         return None
     return tuple(getattr(mapper, k) for k in _MAPPER_SETTINGS)
-
-
-@dataclass(frozen=True)
-class MapConfig:
-    """Settings of the map pipeline. map_size 960 cells (48 m): a start may lie ~24 m from the far
-    end of a house, and a 480 map (24 m) would stop mapping half-way (the explorers use 960 too).
-    mark_goal: the episode's goal category is drawn in GOAL_COLOR (mapping/palette.py), so the map
-    image itself says which mapped object is the one searched for."""
-
-    map_size: int = 960
-    image_size: int = 128
-    crop_m: float = 8.0
-    sensor_width: int = 128
-    sensor_height: int = 128
-    hfov_deg: float = HFOV_DEG
-    camera_height: float = CAMERA_HEIGHT
-    min_depth: float = MIN_DEPTH
-    max_depth: float = MAX_DEPTH
-    mark_goal: bool = False
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> MapConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown MapConfig keys {sorted(unknown)}; known: {sorted(known)}")
-        return cls(**d)
 
 
 class MapStream:
