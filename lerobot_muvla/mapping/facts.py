@@ -187,8 +187,8 @@ def _category_boxes(labels, semantic_map, r0, r1, c0, c1):
 @njit(cache=True)
 def _nearest_per_component(rows, cols, ids, n_comp, half, cell, x, y, yaw):
     """Per component id (0..n_comp-1): distance and bearing of its nearest cell, the first in the
-    given (row-major) order on ties: what a stable lexsort by (id, distance) picks. Same
-    expressions as find_objects (libm's hypot, atan2, sin and cos, as numpy and math call)."""
+    given (row-major) order on ties: what a stable lexsort by (id, distance) picks. libm's hypot,
+    atan2, sin and cos, as numpy and math call them, so a numpy scan gives the same floats."""
     best = np.full(n_comp, np.inf)
     bx = np.zeros(n_comp)
     by = np.zeros(n_comp)
