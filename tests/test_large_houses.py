@@ -79,7 +79,7 @@ def test_every_large_footprint_fits_the_agents_map_from_any_start():
     style = STYLES["large"]
     sides, areas = [], []
     for seed in range(300):
-        rooms = _draw_rooms(style, np.random.default_rng(seed))
+        rooms, _ = _draw_rooms(style, np.random.default_rng(seed))
         width, depth = max(r.x1 for r in rooms), max(r.y1 for r in rooms)
         sides.append(max(width, depth))
         areas.append(sum(r.area for r in rooms))

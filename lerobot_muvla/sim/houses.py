@@ -292,6 +292,7 @@ class GeneratedHouse(House):
     """
 
     doors: list[Doorway] = field(default_factory=list)
+    layout: str = ""  # how the footprint was partitioned: "open_plan", "spine" or "guillotine"
     room_floor_color: np.ndarray | None = None
     room_wall_color: np.ndarray | None = None
 
@@ -313,7 +314,7 @@ def generate_house(seed: int, style: str = "default") -> GeneratedHouse:
     rng = np.random.default_rng(seed)
     wall_height = _snap(rng.uniform(*params.wall_height_range))
     for _ in range(_LAYOUT_ATTEMPTS):  # a layout whose rooms cannot all be joined by doorways is redrawn
-        rooms = _draw_rooms(params, rng)
+        rooms, layout = _draw_rooms(params, rng)
         doors = _connect_rooms(rooms, params, rng)
         if doors is not None:
             break
@@ -346,6 +347,7 @@ def generate_house(seed: int, style: str = "default") -> GeneratedHouse:
         floor_color=floor_colors[int(np.argmax([r.area for r in rooms]))].copy(),
         ceiling_color=ceiling.astype(np.uint8),
         doors=doors,
+        layout=layout,
         room_floor_color=floor_colors,
         room_wall_color=wall_colors.astype(np.uint8),
     )
@@ -358,8 +360,8 @@ def _snap(v: float) -> float:
     return round(round(v / GRID) * GRID, 4)
 
 
-def _draw_rooms(params: HouseStyle, rng: np.random.Generator) -> list[Room]:
-    """Footprint, partition and room kinds."""
+def _draw_rooms(params: HouseStyle, rng: np.random.Generator) -> tuple[list[Room], str]:
+    """Footprint, partition and room kinds; and which partition it was."""
     area = float(np.exp(rng.uniform(np.log(params.area_range[0]), np.log(params.area_range[1]))))
     aspect = rng.uniform(*params.aspect_range)
     # sides rounded up to the grid, so the area never falls below the style's range
@@ -372,18 +374,19 @@ def _draw_rooms(params: HouseStyle, rng: np.random.Generator) -> list[Room]:
     n_rooms = int(
         np.clip(round(area / rng.uniform(*params.room_area_range)), params.min_rooms, params.max_rooms)
     )
-    rooms = None
+    rooms, layout = None, ""
     if params.open_layout_prob > 0.0 and rng.random() < params.open_layout_prob:
-        rooms = _open_layout(long_side, short_side, n_rooms, params, rng)
+        rooms, layout = _open_layout(long_side, short_side, n_rooms, params, rng), "open_plan"
     if rooms is None and rng.random() < params.spine_layout_prob:
-        rooms = _spine_layout(long_side, short_side, n_rooms, params, rng)
+        rooms, layout = _spine_layout(long_side, short_side, n_rooms, params, rng), "spine"
     if rooms is None:
+        layout = "guillotine"
         rects = _guillotine(0.0, 0.0, long_side, short_side, n_rooms, params.min_room_side, rng)
         program = _room_program(len(rects), params, rng)
         rooms = [Room(k, *r) for k, r in zip(_match_kinds(rects, program, params, rng), rects, strict=True)]
     if rng.random() < 0.5:  # long axis along y for half the houses
         rooms = [Room(r.kind, r.y0, r.x0, r.y1, r.x1) for r in rooms]
-    return rooms
+    return rooms, layout
 
 
 def _guillotine(x0, y0, x1, y1, n, min_side, rng) -> list[tuple[float, float, float, float]]:
