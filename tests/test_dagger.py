@@ -105,6 +105,7 @@ def test_muvla_train_runs_the_navigators_dagger_round_after_its_stage(tmp_path, 
     text = capsys.readouterr().out
     stage = runs / "navigator" / "stage2_behavior_cloning"
     assert "--policy.train_map_encoder=true" in text and "--policy.text_loss_weight=0.0" in text
+    assert "--policy.map_encoder=conv" in text  # the shipped navigator's E_map
     assert f"--driver={stage / 'checkpoints' / '002000' / 'pretrained_model'}" in text
     assert f"--checkpoint={stage / 'checkpoints' / 'last' / 'pretrained_model'}" in text
     assert f"--data={tmp_path / 'data' / 'navigator'}" in text and "--policy.action_temperature=1.0" in text
