@@ -22,6 +22,13 @@ def test_layout_size_and_settings():
     assert (
         config["type"] == "muvla" and config["map_mark_goal"] is True and config["action_temperature"] == 1.0
     )
+    # the recipe that `make reproduce` trains is the one that made it
+    recipe = json.loads((SHIPPED.parents[1] / "policies" / "ablations.json").read_text())["navigator"]
+    stage2 = recipe["overrides"]["2"]["policy"]
+    assert (
+        config["map_encoder"] == stage2["map_encoder"]
+        and config["train_map_encoder"] == stage2["train_map_encoder"]
+    )
     for p in SHIPPED.glob("*.json"):
         assert "/work/" not in p.read_text() and "/root/" not in p.read_text(), p
 
