@@ -135,3 +135,16 @@ def test_merge_lets_a_dagger_shard_differ_only_in_its_per_shard_build_options():
     assert _shared({"build": cli}, "build") != _shared(
         {"build": {**dagger, "sources": {"stage2": ["fbe"]}}}, "build"
     )
+
+
+def test_a_merged_dataset_merges_again(tmp_path):
+    """Round 2 merges round 1's aggregate (which records merged_from) with its own driven episodes."""
+    from lerobot_muvla.data.merge import merge_stage_datasets
+    from lerobot_muvla.data.writer import read_build_info
+
+    stage2 = build_fixture(tmp_path / "data", stages=("stage2",))["stage2"]
+    once = merge_stage_datasets([stage2, stage2], tmp_path / "round1", "local/round1")
+    twice = merge_stage_datasets([once, stage2], tmp_path / "round2", "local/round2")
+    infos = [json.loads((d / "meta" / "info.json").read_text()) for d in (stage2, twice)]
+    assert infos[1]["total_frames"] == 3 * infos[0]["total_frames"]
+    assert read_build_info(twice)["merged_from"] == [str(once.resolve()), str(stage2.resolve())]

@@ -15,8 +15,9 @@ from pathlib import Path
 
 from lerobot_muvla.data.writer import BUILD_INFO, _atomic_json, _replace_dir, read_build_info
 
-# Build settings that may differ between shards (everything else must match).
-PER_SHARD_KEYS = ("command", "trajectories", "stop_augmentation", "truncated_texts", "collect")
+# Build settings that may differ between shards (everything else must match); merged_from is what an
+# earlier merge (a DAgger round's aggregate, merged again by the next round) adds.
+PER_SHARD_KEYS = ("command", "trajectories", "stop_augmentation", "truncated_texts", "collect", "merged_from")
 # build_stages.py options that may differ too: how many STOP copies a shard adds (on-policy DAgger
 # shards add none), which other stages the same call built, where it was written, and how the text
 # id lengths were asked for (the lengths themselves are compared: text_lengths and the features).
