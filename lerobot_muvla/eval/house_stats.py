@@ -56,12 +56,12 @@ def style_stats(style: str, seeds: range, progress: bool = True) -> dict:
         house = generate_house(seed, style)
         generate_ms.append(1e3 * (time.perf_counter() - start))
         areas.append(house.area)
-        layouts[getattr(house, "layout", "")] += 1
+        layouts[house.layout] += 1
         rooms.append(len(house.rooms))
         boxes.append(len(house.boxes))
         for r in house.rooms:
             room_areas[r.kind].append(r.area)
-        for d in getattr(house, "doors", []):
+        for d in house.doors:
             if d.open:
                 open_walls += 1
             else:
