@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 from lerobot_muvla.constants import CATEGORIES, GOAL_CATEGORIES
 from lerobot_muvla.eval.split_stats import house_measures
-from lerobot_muvla.sim.house_checks import check_navigability
+from lerobot_muvla.sim.house_checks import check_navigability, instance_centre
 from lerobot_muvla.sim.houses import STYLES, generate_house
 from lerobot_muvla.sim.scene import House
 
@@ -31,8 +31,7 @@ def instance_rooms(house: House) -> list[tuple[str, str]]:
     out = []
     for inst in np.unique(house.box_instance[house.box_instance > 0]):
         sel = house.box_instance == inst
-        b = house.boxes[sel]
-        cx, cy = 0.5 * (b[:, 0].min() + b[:, 3].max()), 0.5 * (b[:, 1].min() + b[:, 4].max())
+        cx, cy = instance_centre(house, int(inst))
         kind = next((r.kind for r in house.rooms if r.x0 <= cx <= r.x1 and r.y0 <= cy <= r.y1), "none")
         out.append((CATEGORIES[int(house.box_category[sel][0])], kind))
     return out

@@ -125,14 +125,19 @@ def check_navigability(
         cells = _instance_cells(house, int(inst), cell)[r0:r1, c0:c1]
         allowed = main[r0:r1, c0:c1]
         if same_room:
-            b = house.boxes[house.box_instance == inst]
-            cx, cy = 0.5 * (b[:, 0].min() + b[:, 3].max()), 0.5 * (b[:, 1].min() + b[:, 4].max())
+            cx, cy = instance_centre(house, int(inst))
             allowed = allowed & (rooms[r0:r1, c0:c1] == rooms[int(cy / cell), int(cx / cell)])
         if not (dilate_disk(cells, reach_cells) & allowed).any():
             unreachable.append(int(inst))
     return NavigabilityReport(
         int(nav.sum()), int(count), float(sizes.max() / sizes.sum()), tuple(unreachable)
     )
+
+
+def instance_centre(house: House, instance: int) -> tuple[float, float]:
+    """Centre (x, y) of an object instance's bounding box: what decides the room it stands in."""
+    b = house.boxes[house.box_instance == instance]
+    return 0.5 * (b[:, 0].min() + b[:, 3].max()), 0.5 * (b[:, 1].min() + b[:, 4].max())
 
 
 def room_index_grid(house: House, cell: float = CELL_SIZE) -> np.ndarray:
