@@ -50,6 +50,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="draw the episode's goal category in the map image's goal colour (MapConfig.mark_goal)",
     )
     p.add_argument(
+        "--map-crop-max-m",
+        type=float,
+        default=MapConfig.crop_max_m,
+        help="enlarge the map image's crop with the explored area, from 8 m up to this side "
+        "(MapConfig.crop_max_m; default 0: the fixed 8 m crop)",
+    )
+    p.add_argument(
         "--no-compress",
         action="store_true",
         help="store episode files uncompressed (~100 KB/frame, not ~4 KB)",
@@ -87,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
                 sensor_width=args.image_size,
                 sensor_height=args.image_size,
                 mark_goal=args.mark_goal,
+                crop_max_m=args.map_crop_max_m,
             ),
         )
         summary = collect(cfg)

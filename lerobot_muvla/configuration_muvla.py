@@ -150,6 +150,7 @@ class MUVLAConfig(PreTrainedConfig, NetworkSettings):
     # "map" when a policy is built for a dataset, so lerobot-eval maps exactly as the data were built.
     map_size: int = _MAP.map_size
     map_crop_m: float = _MAP.crop_m
+    map_crop_max_m: float = _MAP.crop_max_m  # > map_crop_m: the enlarging crop (MapConfig)
     map_sensor_width: int = _MAP.sensor_width
     map_sensor_height: int = _MAP.sensor_height
     map_hfov_deg: float = _MAP.hfov_deg

@@ -37,6 +37,21 @@ def test_reads_lerobot_trains_last_logged_averages():
     assert logged_means(log) == {"updt_s": 0.4, "data_s": 0.02}
 
 
+def test_refuses_a_long_run_no_slower_than_the_short_one(tmp_path, monkeypatch):
+    """Start-up noise can make the long run no slower: the bench says so instead of a negative rate."""
+    import lerobot_muvla.bench.train_bench as tb
+
+    (tmp_path / "meta").mkdir()
+    (tmp_path / "meta" / "info.json").write_text(json.dumps({"total_frames": 10_000}))
+    walls = iter([12.0, 11.5])
+    monkeypatch.setattr(tb, "timed_run", lambda cmd, env: (next(walls), ""))
+    monkeypatch.setattr(tb, "in_process_rates", lambda *a, **k: {})
+    with pytest.raises(
+        RuntimeError, match=r"25-step run took 11.5 s, no longer than the 5-step run \(12.0 s\)"
+    ):
+        run_train_benchmark("behavior_cloning", str(tmp_path), steps=(5, 25))
+
+
 @pytest.mark.slow  # four lerobot-train start-ups (~60 s)
 def test_measures_the_real_lerobot_train_on_the_fixture(tmp_path, capsys):
     stage2 = build_fixture(tmp_path / "data", stages=("stage2",))["stage2"]

@@ -13,6 +13,7 @@ import pytest
 
 from lerobot_muvla.agents import make_agent
 from lerobot_muvla.data.collect import TRAJECTORY_VERSION, CollectConfig, collect, summarize
+from lerobot_muvla.data.map_config import MapConfig
 from lerobot_muvla.data.mapstream import MapStream
 from lerobot_muvla.data.plan import house_episodes
 from lerobot_muvla.data.trajectory import list_trajectories, load_trajectory, remove_stale_temporaries
@@ -23,21 +24,35 @@ ROOT = Path(__file__).resolve().parents[1]
 MIX = "oracle=0.5,oracle+eps:0.3=0.5"
 
 
-def test_fast_facts_equal_mapping_facts():
+@pytest.mark.parametrize("crop_max_m", [0.0, 32.0])
+def test_fast_facts_equal_mapping_facts(crop_max_m):
+    """The texts' objects are those the map image shows: within half its crop, which the
+    enlarging crop (crop_max_m) grows over an episode."""
     episodes = house_episodes(0, 0, 3)
     env = ObjectNavEnv(episodes=episodes, render_mode=None, max_episode_steps=40)
-    stream = MapStream()
+    stream = MapStream(MapConfig(crop_max_m=crop_max_m))
     agent = make_agent("oracle")
     rng = np.random.default_rng(0)
     compared = cut = 0
-    radius = stream.view_radius
-    assert radius == 4.0  # half the default 8 m crop
+    radii = set()
     for k in range(2):
         obs, _ = env.reset(options={"episode_index": k})
         agent.reset(env.sim)
         stream.reset()
         for _ in range(40):
-            stream.update(obs["depth"], obs["semantic"], obs["agent_pos"])
+            image = stream.update(obs["depth"], obs["semantic"], obs["agent_pos"])
+            radius = stream.view_radius()
+            radii.add(radius)
+            if not crop_max_m:
+                assert radius == 4.0  # half the default 8 m crop
+            else:  # the image is the enlarged crop's: the same as rendering at that side
+                again = stream.renderer.render_labels(
+                    stream.mapper.labels[0],
+                    np.asarray(obs["agent_pos"], np.float64),
+                    goal=None,
+                    crop_m=2 * radius,
+                )
+                assert np.array_equal(image[0], again)
             goal = env.sim.episode.goal
             fast = stream.facts(0, goal)
             assert fast == mapper_facts(stream.mapper, 0, goal, view_radius=radius)
@@ -53,7 +68,10 @@ def test_fast_facts_equal_mapping_facts():
             if term or trunc:
                 break
     assert compared > 20
-    assert cut > 0  # some mapped objects lay beyond the view: the filter was exercised
+    if crop_max_m:  # the crop grew and showed every mapped object (below its 32 m cap)
+        assert len(radii) > 1 and cut == 0
+    else:
+        assert cut > 0  # some mapped objects lay beyond the view: the filter was exercised
 
 
 def _collect_cmd(out: Path, n: int) -> list[str]:

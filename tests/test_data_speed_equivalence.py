@@ -145,7 +145,7 @@ def test_component_cache_notices_a_reset_it_was_not_told_of():
         while not done:
             stream.update(obs["depth"], obs["semantic"], obs["agent_pos"])
             assert stream.facts(0, goal) == mapper_facts(
-                stream.mapper, 0, goal, view_radius=stream.view_radius
+                stream.mapper, 0, goal, view_radius=stream.view_radius()
             )
             obs, _, term, trunc, _ = env.step(np.array([agent.act(obs)], np.float32))
             done, frames = term or trunc, frames + 1

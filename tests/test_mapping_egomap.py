@@ -14,7 +14,7 @@ from lerobot_muvla.mapping import (
     PALETTE,
     EgoMapRenderer,
 )
-from lerobot_muvla.mapping.egomap import arrow_mask
+from lerobot_muvla.mapping.egomap import arrow_mask, enlarged_crop_m
 from lerobot_muvla.mapping.palette import AGENT_COLOR, CATEGORY_COLORS, legend_image
 
 M = 480
@@ -104,3 +104,42 @@ def test_mapper_renderer_matches_map_renderer_and_sizes():
 def test_legend_image():
     img = legend_image()
     assert img.ndim == 3 and img.shape[2] == 3 and img.shape[0] > 19 * 18
+
+
+def test_enlarged_crop_steps_by_half_the_base_crop_up_to_the_cap():
+    assert enlarged_crop_m(3.0, 8.0, 32.0) == 8.0  # the 8 m crop already shows 4 m around
+    assert enlarged_crop_m(4.0, 8.0, 32.0) == 8.0
+    assert enlarged_crop_m(4.1, 8.0, 32.0) == 12.0
+    assert enlarged_crop_m(9.5, 8.0, 32.0) == 20.0  # 2 * 9.5 = 19 -> 8 + 3 * 4
+    assert enlarged_crop_m(40.0, 8.0, 32.0) == 32.0
+    assert enlarged_crop_m(40.0, 8.0, 0.0) == 8.0  # 0: the fixed crop
+
+
+def test_enlarging_crop_keeps_a_far_explored_object_in_view():
+    """An object 9 m ahead lies outside the fixed 8 m crop; the enlarging crop grows to 20 m (its
+    inscribed disc holds every explored cell) and draws it ahead at 128 / 20 px per metre."""
+    pose = (0.0, 0.0, 0.0)
+    grid = map_with_object(pose, 9.0, 0.0)
+    grid[CH_EXPLORED, 230:250, 200:420] = 1  # explored up to 8.5 m ahead (the object lies beyond)
+    fixed, enlarging = EgoMapRenderer(), EgoMapRenderer(crop_max_m=32.0)
+    labels_img = fixed.render_map(grid, pose)
+    assert not np.all(labels_img == np.array(CATEGORY_COLORS["chair"], np.uint8), axis=-1).any()
+    img = enlarging.render_map(grid, pose)
+    row, col = colour_centroid(img, CATEGORY_COLORS["chair"])
+    assert col == pytest.approx(64, abs=1.5) and row == pytest.approx(64 - 9.0 * 128 / 20, abs=1.5)
+    with pytest.raises(ValueError, match="crop_max_m"):
+        EgoMapRenderer(crop_m=8.0, crop_max_m=6.0)
+
+
+def test_enlarging_crop_still_draws_one_cell_walls():
+    """At 32 m / 128 px a pixel spans 5 cells: the supersampling grows so a one-cell wall shows."""
+    labels = np.zeros((M, M), np.uint8)
+    labels[150:330, 150:330] = 1  # explored, 9 m square around the origin
+    labels[150:330, 300] = 3  # a one-cell wall 3.0 m to the east (x), every row
+    ego = EgoMapRenderer(crop_max_m=32.0)
+    assert ego.crop_for(labels, (0.0, 0.0, 0.0)) == 16.0  # corners 6.4 m away: 2 * 6.4 -> 16
+    for crop in (16.0, 32.0):
+        img = ego.render_labels(labels, np.array([0.0, 0.0, math.pi / 2]), crop_m=crop)
+        wall = np.all(img == PALETTE[3], axis=-1)
+        rows = slice(64 - int(4 * 128 / crop), 64 + int(4 * 128 / crop))  # the wall's 9 m, less the ends
+        assert wall.any(axis=1)[rows].all()  # facing +y (north), east is right: a vertical line

@@ -203,7 +203,14 @@ def run_train_benchmark(
     finally:
         if not keep:
             shutil.rmtree(work, ignore_errors=True)
-    rate = (long - short) * batch_size / (runs[long]["wall_s"] - runs[short]["wall_s"])
+    extra_s = runs[long]["wall_s"] - runs[short]["wall_s"]
+    if extra_s <= 0:  # start-up noise larger than the extra steps' time: no rate to report
+        raise RuntimeError(
+            f"the {long}-step run took {runs[long]['wall_s']} s, no longer than the {short}-step run "
+            f"({runs[short]['wall_s']} s): their difference cannot give a rate; measure with more steps "
+            "between the two (--steps SHORT LONG) or on a quieter machine"
+        )
+    rate = (long - short) * batch_size / extra_s
     return {
         "stage": stage,
         "dataset": str(dataset),

@@ -31,7 +31,7 @@ from lerobot_muvla.data.trajectory import (
 )
 
 CONFIG_FILE = "collect.json"
-# 2: object facts (and so the texts) limited to the map image's view (MapStream.view_radius); a
+# 2: object facts (and so the texts) limited to the map image's view (MapStream.view_radius()); a
 # version-1 folder states every mapped object, so a resume into one is refused.
 TRAJECTORY_VERSION = 2
 SUMMARY_FILE = "summary.json"

@@ -18,6 +18,7 @@ class MapConfig:
     map_size: int = 960
     image_size: int = 128
     crop_m: float = 8.0
+    crop_max_m: float = 0.0
     sensor_width: int = 128
     sensor_height: int = 128
     hfov_deg: float = HFOV_DEG
@@ -25,6 +26,12 @@ class MapConfig:
     min_depth: float = MIN_DEPTH
     max_depth: float = MAX_DEPTH
     mark_goal: bool = False
+
+    def __post_init__(self):
+        if self.crop_max_m and self.crop_max_m < self.crop_m:
+            raise ValueError(
+                f"MapConfig crop_max_m={self.crop_max_m} must be 0 (a fixed crop) or >= crop_m={self.crop_m}"
+            )
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -47,7 +47,7 @@ class MapStream:
             min_depth=c.min_depth,
             max_depth=c.max_depth,
         )
-        self.renderer = EgoMapRenderer(crop_m=c.crop_m, size=c.image_size)
+        self.renderer = EgoMapRenderer(crop_m=c.crop_m, size=c.image_size, crop_max_m=c.crop_max_m)
         self.summaries = [TrajectorySummary() for _ in range(num_envs)]
         self._caches: list[dict] = [{} for _ in range(num_envs)]  # find_objects' per-map component cache
         self.goals: list[str | None] = [None] * num_envs  # drawn only with config.mark_goal
@@ -121,17 +121,17 @@ class MapStream:
         summary.add(pose)
         return self.renderer(mapper, [0], self._goals([0]))
 
-    @property
-    def view_radius(self) -> float:
-        """Metres around the agent that the map image shows whole: the objects the texts state."""
-        return view_radius_m(self.config.crop_m)
+    def view_radius(self, env_id: int = 0) -> float:
+        """Metres around the agent that env ``env_id``'s latest map image shows whole: the objects
+        the texts state (the enlarging crop's side changes over an episode)."""
+        return view_radius_m(self.renderer.last_crop_m.get(env_id, self.config.crop_m))
 
     def facts(self, env_id: int = 0, goal: str | None = None) -> MapFacts:
         """Structured facts of one env's map at its latest pose (what I_t and the CoT state):
         objects only within view_radius, so that the texts say what the map image shows."""
         mapper = self._source if self._source is not None else self.mapper
         return mapper_facts(
-            mapper, env_id, goal, self.view_radius, self.summaries[env_id], self._caches[env_id]
+            mapper, env_id, goal, self.view_radius(env_id), self.summaries[env_id], self._caches[env_id]
         )
 
     @staticmethod

@@ -7,6 +7,11 @@ resampled to ``size`` x ``size`` RGB uint8 with the fixed palette (palette.py), 
 arrow at the centre pointing up. Each output pixel takes the highest-priority label among
 ``supersample``² samples, so that one-cell walls and objects survive the down-sampling (8 m / 128 px
 = 6.25 cm per pixel, cells are 5 cm). Outside the global map counts as unexplored.
+
+With ``crop_max_m`` > ``crop_m`` the crop is the paper's "dynamically enlarging" one: it grows with
+the explored area, in steps of half ``crop_m``, to the smallest side whose inscribed disc holds
+every explored cell (at most ``crop_max_m``), so that frontiers far from the agent stay in view.
+Beyond crop_m the samples per pixel grow with the scale, so that one-cell walls still show.
 """
 
 from __future__ import annotations
@@ -90,6 +95,32 @@ def arrow_mask(size: int, length_px: float | None = None) -> np.ndarray:
     return mask.astype(bool)
 
 
+@njit(cache=True)
+def _explored_radius_cells(labels, r0, r1, c0, c1, row, col):
+    """Largest distance (cells) from (row, col) to an explored cell of labels[r0:r1, c0:c1]."""
+    best = 0.0
+    for r in range(r0, r1):
+        dr = float(r - row)
+        for c in range(c0, c1):
+            if labels[r, c] != 0:
+                dc = float(c - col)
+                d = dr * dr + dc * dc
+                if d > best:
+                    best = d
+    return math.sqrt(best)
+
+
+def enlarged_crop_m(radius_m: float, crop_m: float, crop_max_m: float) -> float:
+    """The enlarging crop's side for an explored radius: crop_m plus whole steps of crop_m / 2
+    until its inscribed disc (side / 2) holds radius_m, at most crop_max_m (crop_m when that is
+    not larger). Steps keep the scale from changing at every frame."""
+    if crop_max_m <= crop_m:
+        return crop_m
+    step = crop_m / 2.0
+    n = max(0, math.ceil((2.0 * radius_m - crop_m) / step - 1e-9))
+    return min(crop_max_m, crop_m + n * step)
+
+
 class EgoMapRenderer:
     """Renders egocentric map images from a mapper's label layer (or from any map)."""
 
@@ -100,12 +131,17 @@ class EgoMapRenderer:
         cell_size: float = CELL_SIZE,
         supersample: int = 1,
         draw_agent: bool = True,
+        crop_max_m: float = 0.0,
     ):
         if crop_m <= 0 or size < 8 or supersample < 1:
             raise ValueError(
                 f"need crop_m > 0, size >= 8, supersample >= 1; got {crop_m}, {size}, {supersample}"
             )
+        if crop_max_m and crop_max_m < crop_m:
+            raise ValueError(f"crop_max_m must be 0 (a fixed crop) or >= crop_m={crop_m}, got {crop_max_m}")
         self.crop_m = float(crop_m)
+        self.crop_max_m = float(crop_max_m)
+        self.last_crop_m: dict[int, float] = {}  # env id -> side of its latest image (__call__)
         self.size = int(size)
         self.cell_size = float(cell_size)
         self.supersample = int(supersample)
@@ -116,6 +152,22 @@ class EgoMapRenderer:
     @property
     def metres_per_pixel(self) -> float:
         return self.crop_m / self.size
+
+    @property
+    def enlarging(self) -> bool:
+        return self.crop_max_m > self.crop_m
+
+    def crop_for(self, labels: np.ndarray, pose, bounds: tuple[int, int, int, int] | None = None) -> float:
+        """Side (m) of the crop for this map and pose: crop_m, or with enlarging the crop that
+        shows every explored cell (within ``bounds`` (row0, row1, col0, col1) when given)."""
+        if not self.enlarging:
+            return self.crop_m
+        m = labels.shape[0]
+        r0, r1, c0, c1 = (0, m, 0, m) if bounds is None else bounds
+        half = m // 2
+        row, col = pose[1] / self.cell_size + half, pose[0] / self.cell_size + half
+        radius = _explored_radius_cells(labels, r0, r1, c0, c1, row, col) * self.cell_size
+        return enlarged_crop_m(radius, self.crop_m, self.crop_max_m)
 
     def palette_for(self, goal: str | None) -> np.ndarray:
         """The palette with ``goal``'s category drawn in GOAL_COLOR (the palette itself for None)."""
@@ -128,10 +180,16 @@ class EgoMapRenderer:
         return palette
 
     def render_labels(
-        self, labels: np.ndarray, pose: np.ndarray, out: np.ndarray | None = None, goal: str | None = None
+        self,
+        labels: np.ndarray,
+        pose: np.ndarray,
+        out: np.ndarray | None = None,
+        goal: str | None = None,
+        crop_m: float | None = None,
     ) -> np.ndarray:
         """labels (M, M) uint8 drawing labels, pose (3,) episode frame -> (size, size, 3) uint8;
-        with ``goal`` (a category name) that category's cells are drawn in GOAL_COLOR."""
+        with ``goal`` (a category name) that category's cells are drawn in GOAL_COLOR. ``crop_m``
+        (default: crop_for the map) is the side shown."""
         labels = np.asarray(labels)
         if labels.ndim != 2 or labels.shape[0] != labels.shape[1]:
             raise ValueError(f"labels must be a square (M, M) array, got shape {labels.shape}")
@@ -140,14 +198,20 @@ class EgoMapRenderer:
             raise ValueError(f"pose must be (x, y, yaw) of length 3, got shape {np.shape(pose)}")
         if out is None:
             out = np.empty((self.size, self.size, 3), np.uint8)
+        labels = np.ascontiguousarray(labels, np.uint8)
+        if crop_m is None:
+            crop_m = self.crop_for(labels, pose)
+        supersample = self.supersample
+        if crop_m > self.crop_m:  # enlarged: enough samples that their 2 x 2 cells cover each pixel
+            supersample = max(supersample, math.ceil(crop_m / self.size / self.cell_size / 2 - 1e-9))
         _render(
-            np.ascontiguousarray(labels, np.uint8),
+            labels,
             pose[0],
             pose[1],
             pose[2],
-            self.crop_m,
+            float(crop_m),
             self.cell_size,
-            self.supersample,
+            supersample,
             self.palette_for(goal),
             self.arrow,
             self.arrow_color,
@@ -174,6 +238,9 @@ class EgoMapRenderer:
         out = np.empty((len(envs), self.size, self.size, 3), np.uint8)
         for i, b in enumerate(envs):
             traj = mapper._poses[b]
-            pose = traj[-1] if traj else (0.0, 0.0, 0.0)
-            self.render_labels(mapper.labels[b], np.asarray(pose), out[i], goals[i])
+            pose = np.asarray(traj[-1] if traj else (0.0, 0.0, 0.0), np.float64)
+            labels = mapper.labels[b]
+            crop = self.crop_for(labels, pose, mapper.bounds(b) if traj else None)
+            self.last_crop_m[b] = crop
+            self.render_labels(labels, pose, out[i], goals[i], crop)
         return out

@@ -1,5 +1,6 @@
 """Figures for docs/mapping.md: the palette legend, a strip of egocentric map images along an
-oracle-like (shortest-path) episode, and a top-down comparison of a global map with the ground truth.
+oracle-like (shortest-path) episode, the fixed against the enlarging crop along it, and a top-down
+comparison of a global map with the ground truth.
 
     python -m lerobot_muvla.mapping.figures --out docs/images [--house 0] [--every 25]
 """
@@ -60,6 +61,40 @@ def episode_strip(house_seed: int = 0, every: int = 25, image_size: int = 128) -
     return np.hstack([c for col in columns for c in (col, gap)][:-1])
 
 
+def enlarging_strip(
+    house_seed: int = 0, every: int = 25, image_size: int = 128, crop_max_m: float = 24.0
+) -> np.ndarray:
+    """Two rows (the fixed 8 m crop over the enlarging one, labelled with its side) every ``every``
+    steps of the shortest-path walk of episode_strip."""
+    from lerobot_muvla.sim.houses import generate_house
+    from lerobot_muvla.sim.render import Renderer
+
+    house = generate_house(house_seed)
+    poses, _ = goal_directed_walk(house, seed=house_seed, legs=3)
+    renderer = Renderer(house, width=image_size, height=image_size)
+    ex, ey, eyaw = world_to_episode(poses[:, 0], poses[:, 1], poses[:, 2], tuple(poses[0]))
+    mapper = SemanticMapper(1, image_height=image_size, image_width=image_size)
+    fixed, enlarging = EgoMapRenderer(size=image_size), EgoMapRenderer(size=image_size, crop_max_m=crop_max_m)
+    columns = []
+    for t, pw in enumerate(poses):
+        _, depth, sem = renderer.render(*pw)
+        mapper.update(depth, sem, (ex[t], ey[t], eyaw[t]))
+        if t % every == 0 or t == len(poses) - 1:
+            big = enlarging(mapper)[0]
+            side = enlarging.last_crop_m[0]
+            columns.append(
+                np.vstack(
+                    [
+                        _label(fixed(mapper)[0], f"t={t} 8 m"),
+                        np.full((2, image_size, 3), 255, np.uint8),
+                        _label(big, f"{side:g} m"),
+                    ]
+                )
+            )
+    gap = np.full((columns[0].shape[0], 2, 3), 255, np.uint8)
+    return np.hstack([c for col in columns for c in (col, gap)][:-1])
+
+
 def topdown_comparison(house_seed: int = 0, scale: int = 2) -> np.ndarray:
     """Global map beside the ground truth of the same episode (map frame, +y down)."""
     from lerobot_muvla.sim.houses import generate_house
@@ -95,8 +130,11 @@ def main(argv: list[str] | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     _save_png(out / "mapping_legend.png", legend_image())
     _save_png(out / "mapping_strip.png", episode_strip(args.house, args.every))
+    _save_png(out / "mapping_enlarging_crop.png", enlarging_strip(args.house, args.every))
     _save_png(out / "mapping_topdown.png", topdown_comparison(args.house))
-    print(f"wrote mapping_legend.png, mapping_strip.png, mapping_topdown.png to {out}")
+    print(
+        f"wrote mapping_legend.png, mapping_strip.png, mapping_enlarging_crop.png, mapping_topdown.png to {out}"
+    )
 
 
 if __name__ == "__main__":
