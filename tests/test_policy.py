@@ -472,5 +472,8 @@ def test_policy_inherits_the_network_settings_and_agrees_with_the_map_config():
     assert set(fields) == {f.name for f in dataclasses.fields(MapConfig)}
     assert policy.map_settings() == dataclasses.asdict(map_config)
     moved = MUVLAConfig()
-    moved.set_map_settings({**dataclasses.asdict(map_config), "crop_m": 12.0, "mark_goal": True})
-    assert moved.map_crop_m == 12.0 and moved.map_mark_goal is True
+    moved.set_map_settings(
+        {**dataclasses.asdict(map_config), "crop_m": 12.0, "mark_goal": True, "crop_max_m": 24.0}
+    )
+    assert moved.map_crop_m == 12.0 and moved.map_mark_goal is True and moved.map_crop_max_m == 24.0
+    assert MapConfig.from_dict(moved.map_settings()).crop_max_m == 24.0  # what the online map step builds

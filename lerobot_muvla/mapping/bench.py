@@ -38,8 +38,11 @@ def _time_calls(fn, args_list, repeats: int = 1) -> float:
     return float(np.median(times) * 1e3)
 
 
-def time_mapper(house, world_poses: np.ndarray, image_size: int = 128) -> tuple[float, float, float]:
-    """(update_ms median, update_ms mean, egomap_ms median) over one trajectory's rendered frames."""
+def time_mapper(house, world_poses: np.ndarray, image_size: int = 128) -> dict[str, float]:
+    """Per-frame milliseconds over one trajectory's rendered frames: update (median and mean),
+    the fixed and the enlarging (24 m at most) egocentric image, and frame_text (medians)."""
+    from lerobot_muvla.mapping.facts import view_radius_m
+    from lerobot_muvla.mapping.text import frame_text
     from lerobot_muvla.sim.render import Renderer
 
     renderer = Renderer(house, width=image_size, height=image_size)
@@ -51,19 +54,32 @@ def time_mapper(house, world_poses: np.ndarray, image_size: int = 128) -> tuple[
     mapper = SemanticMapper(1, image_height=image_size, image_width=image_size)
     mapper.update(frames[0][0][None], frames[0][1][None], poses[:1])  # compile / load caches
     mapper.reset()
-    ego = EgoMapRenderer()
+    ego, enlarging = EgoMapRenderer(), EgoMapRenderer(crop_max_m=24.0)
     ego(mapper)
-    times = []
-    ego_times = []
+    enlarging(mapper)
+    radius = view_radius_m(ego.crop_m)
+    times, ego_times, enlarging_times, text_times = [], [], [], []
     for (depth, sem), pose in zip(frames, poses, strict=True):
         t0 = time.perf_counter()
         mapper.update(depth[None], sem[None], pose[None])
         t1 = time.perf_counter()
         ego(mapper)
         t2 = time.perf_counter()
+        enlarging(mapper)
+        t3 = time.perf_counter()
+        frame_text(mapper, 0, goal="chair", view_radius=radius)
+        t4 = time.perf_counter()
         times.append(t1 - t0)
         ego_times.append(t2 - t1)
-    return float(np.median(times) * 1e3), float(np.mean(times) * 1e3), float(np.median(ego_times) * 1e3)
+        enlarging_times.append(t3 - t2)
+        text_times.append(t4 - t3)
+    return {
+        "update_ms": float(np.median(times) * 1e3),
+        "update_ms_mean": float(np.mean(times) * 1e3),
+        "egomap_ms": float(np.median(ego_times) * 1e3),
+        "egomap_enlarging_ms": float(np.median(enlarging_times) * 1e3),
+        "frame_text_ms": float(np.median(text_times) * 1e3),
+    }
 
 
 def run_mapping_benchmark(
@@ -75,7 +91,7 @@ def run_mapping_benchmark(
 ) -> dict:
     """Speed and accuracy of the semantic map; see docs/mapping.md for the metric definitions.
 
-    Returns update_ms, egomap_ms (medians), obstacle_iou, explored_iou, category_recall (means over
+    Returns update_ms, egomap_ms, egomap_enlarging_ms, frame_text_ms (medians), obstacle_iou, explored_iou, category_recall (means over
     episodes; recall pooled over all seen instances), plus details per episode.
     """
     from tqdm import tqdm
@@ -87,15 +103,12 @@ def run_mapping_benchmark(
             raise ValueError(f"unknown trajectory kind {k!r}; expected one of {TRAJECTORY_KINDS}")
     jobs = [(s, k) for s in house_seeds for k in kinds]
     episodes = []
-    update_med, update_mean, ego_med = [], [], []
+    timings: list[dict[str, float]] = []
     t_start = time.perf_counter()
     for seed, kind in tqdm(jobs, desc="mapping benchmark", disable=not progress):
         house = generate_house(seed)
         poses = _trajectory(kind, house, seed, steps)
-        u_med, u_mean, e_med = time_mapper(house, poses, image_size)
-        update_med.append(u_med)
-        update_mean.append(u_mean)
-        ego_med.append(e_med)
+        timings.append(time_mapper(house, poses, image_size))
         r = evaluate_episode(house, poses, image_size=image_size)
         episodes.append(
             {
@@ -107,13 +120,16 @@ def run_mapping_benchmark(
         )
     seen = sum(e["seen_instances"] for e in episodes)
     recalled = sum(e["recalled_instances"] for e in episodes)
+    timed = {k: [t[k] for t in timings] for k in timings[0]}
     result = {
-        "update_ms": float(np.median(update_med)),
-        "egomap_ms": float(np.median(ego_med)),
+        "update_ms": float(np.median(timed["update_ms"])),
+        "egomap_ms": float(np.median(timed["egomap_ms"])),
+        "egomap_enlarging_ms": float(np.median(timed["egomap_enlarging_ms"])),
+        "frame_text_ms": float(np.median(timed["frame_text_ms"])),
         "obstacle_iou": float(np.mean([e["obstacle_iou"] for e in episodes])),
         "explored_iou": float(np.mean([e["explored_iou"] for e in episodes])),
         "category_recall": recalled / seen if seen else 1.0,
-        "update_ms_mean": float(np.mean(update_mean)),
+        "update_ms_mean": float(np.mean(timed["update_ms_mean"])),
         "obstacle_precision": float(np.mean([e["obstacle_precision"] for e in episodes])),
         "obstacle_recall": float(np.mean([e["obstacle_recall"] for e in episodes])),
         "category_precision": float(np.mean([e["category_precision"] for e in episodes])),
