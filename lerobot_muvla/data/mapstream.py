@@ -61,6 +61,7 @@ class MapStream:
             self.summaries[b].reset()
             self._caches[b].clear()
             self.goals[b] = None
+            self.renderer.last_crop_m.pop(b, None)
         self._source = None
 
     def set_goal(self, env_id: int, goal: str) -> None:

@@ -91,8 +91,9 @@ def run_mapping_benchmark(
 ) -> dict:
     """Speed and accuracy of the semantic map; see docs/mapping.md for the metric definitions.
 
-    Returns update_ms, egomap_ms, egomap_enlarging_ms, frame_text_ms (medians), obstacle_iou, explored_iou, category_recall (means over
-    episodes; recall pooled over all seen instances), plus details per episode.
+    Returns update_ms, egomap_ms, egomap_enlarging_ms, frame_text_ms (medians), obstacle_iou,
+    explored_iou, category_recall (means over episodes; recall pooled over all seen instances),
+    plus details per episode.
     """
     from tqdm import tqdm
 
