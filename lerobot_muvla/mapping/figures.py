@@ -37,8 +37,9 @@ def _label(tile: np.ndarray, text: str) -> np.ndarray:
     return out
 
 
-def episode_strip(house_seed: int = 0, every: int = 25, image_size: int = 128) -> np.ndarray:
-    """Two rows (RGB view over the egocentric map image) every ``every`` steps of a shortest-path walk."""
+def _mapped_walk(house_seed: int, every: int, image_size: int):
+    """(t, RGB frame, mapper) every ``every`` steps (and at the last) of a shortest-path walk,
+    the mapper having fused every frame up to t."""
     from lerobot_muvla.sim.houses import generate_house
     from lerobot_muvla.sim.render import Renderer
 
@@ -47,18 +48,30 @@ def episode_strip(house_seed: int = 0, every: int = 25, image_size: int = 128) -
     renderer = Renderer(house, width=image_size, height=image_size)
     ex, ey, eyaw = world_to_episode(poses[:, 0], poses[:, 1], poses[:, 2], tuple(poses[0]))
     mapper = SemanticMapper(1, image_height=image_size, image_width=image_size)
-    ego = EgoMapRenderer(size=image_size)
-    columns = []
     for t, pw in enumerate(poses):
         rgb, depth, sem = renderer.render(*pw)
         mapper.update(depth, sem, (ex[t], ey[t], eyaw[t]))
         if t % every == 0 or t == len(poses) - 1:
-            tile = ego(mapper)[0]
-            columns.append(
-                np.vstack([_label(rgb, f"t={t}"), np.full((2, image_size, 3), 255, np.uint8), tile])
-            )
+            yield t, rgb, mapper
+
+
+def _two_row_strip(pairs: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """Columns of (top, bottom) tiles, 2 px white between rows and columns."""
+    size = pairs[0][0].shape[1]
+    columns = [np.vstack([top, np.full((2, size, 3), 255, np.uint8), bottom]) for top, bottom in pairs]
     gap = np.full((columns[0].shape[0], 2, 3), 255, np.uint8)
     return np.hstack([c for col in columns for c in (col, gap)][:-1])
+
+
+def episode_strip(house_seed: int = 0, every: int = 25, image_size: int = 128) -> np.ndarray:
+    """Two rows (RGB view over the egocentric map image) every ``every`` steps of a shortest-path walk."""
+    ego = EgoMapRenderer(size=image_size)
+    return _two_row_strip(
+        [
+            (_label(rgb, f"t={t}"), ego(mapper)[0])
+            for t, rgb, mapper in _mapped_walk(house_seed, every, image_size)
+        ]
+    )
 
 
 def enlarging_strip(
@@ -66,33 +79,12 @@ def enlarging_strip(
 ) -> np.ndarray:
     """Two rows (the fixed 8 m crop over the enlarging one, labelled with its side) every ``every``
     steps of the shortest-path walk of episode_strip."""
-    from lerobot_muvla.sim.houses import generate_house
-    from lerobot_muvla.sim.render import Renderer
-
-    house = generate_house(house_seed)
-    poses, _ = goal_directed_walk(house, seed=house_seed, legs=3)
-    renderer = Renderer(house, width=image_size, height=image_size)
-    ex, ey, eyaw = world_to_episode(poses[:, 0], poses[:, 1], poses[:, 2], tuple(poses[0]))
-    mapper = SemanticMapper(1, image_height=image_size, image_width=image_size)
     fixed, enlarging = EgoMapRenderer(size=image_size), EgoMapRenderer(size=image_size, crop_max_m=crop_max_m)
-    columns = []
-    for t, pw in enumerate(poses):
-        _, depth, sem = renderer.render(*pw)
-        mapper.update(depth, sem, (ex[t], ey[t], eyaw[t]))
-        if t % every == 0 or t == len(poses) - 1:
-            big = enlarging(mapper)[0]
-            side = enlarging.last_crop_m[0]
-            columns.append(
-                np.vstack(
-                    [
-                        _label(fixed(mapper)[0], f"t={t} 8 m"),
-                        np.full((2, image_size, 3), 255, np.uint8),
-                        _label(big, f"{side:g} m"),
-                    ]
-                )
-            )
-    gap = np.full((columns[0].shape[0], 2, 3), 255, np.uint8)
-    return np.hstack([c for col in columns for c in (col, gap)][:-1])
+    pairs = []
+    for t, _, mapper in _mapped_walk(house_seed, every, image_size):
+        big = enlarging(mapper)[0]
+        pairs.append((_label(fixed(mapper)[0], f"t={t} 8 m"), _label(big, f"{enlarging.last_crop_m[0]:g} m")))
+    return _two_row_strip(pairs)
 
 
 def topdown_comparison(house_seed: int = 0, scale: int = 2) -> np.ndarray:
