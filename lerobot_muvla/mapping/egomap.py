@@ -150,10 +150,6 @@ class EgoMapRenderer:
         self.arrow_color = np.array(AGENT_COLOR, np.uint8)
 
     @property
-    def metres_per_pixel(self) -> float:
-        return self.crop_m / self.size
-
-    @property
     def enlarging(self) -> bool:
         return self.crop_max_m > self.crop_m
 
