@@ -255,6 +255,15 @@ def test_plots_are_valid_pngs(report):
     assert "no MUVLA checkpoint under OUT/runs/full, so FBE only" in text
 
 
+def test_charts_show_the_navigator_and_the_shipped_checkpoint_only_where_evaluated(tmp_path):
+    write_eval(tmp_path, "val", "fbe", 0.7, 0.35)
+    names = [n for _, n in cli._agent_names(OutTree(tmp_path))]
+    assert "muvla_full" in names and "muvla_navigator" not in names and "muvla_shipped" not in names
+    write_eval(tmp_path, "val_large", "muvla_shipped", 0.4, 0.2)
+    labels = dict((n, label) for label, n in cli._agent_names(OutTree(tmp_path)))
+    assert labels["muvla_shipped"] == "MUVLA shipped" and "muvla_navigator" not in labels
+
+
 def test_distance_bins_and_map_sequence(tmp_path):
     rows = [{"geodesic_distance": d, "success": s} for d, s in [(1.0, 1), (1.5, 0), (3.0, 1), (20.0, 0)]]
     labels, rates, counts = figures.success_by_distance(rows)

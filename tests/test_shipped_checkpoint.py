@@ -22,6 +22,9 @@ def test_layout_size_and_settings():
     assert (
         config["type"] == "muvla" and config["map_mark_goal"] is True and config["action_temperature"] == 1.0
     )
+    # its rows decide at every step, and the recipe's DAgger round saves that decoding
+    dagger = json.loads((SHIPPED.parents[1] / "policies" / "navigator_dagger.json").read_text())
+    assert config["n_action_steps"] == dagger["policy"]["n_action_steps"] == 1
     # the recipe that `make reproduce` trains is the one that made it
     recipe = json.loads((SHIPPED.parents[1] / "policies" / "ablations.json").read_text())["navigator"]
     stage2 = recipe["overrides"]["2"]["policy"]

@@ -26,9 +26,12 @@ def _agent_names(tree: OutTree) -> list[tuple[str, str]]:
     names = list(tables.TABLE1_AGENTS)
     for split in EVAL_SPLITS:
         names += [n for n in tree.eval_names(split) if n in tables.AGENT_LABELS and n not in names]
-    return [(tables.AGENT_LABELS[n].replace(" (privileged)", ""), n) for n in names] + [
-        ("MUVLA", "muvla_full")
+    muvlas = [("MUVLA", "muvla_full")] + [  # the navigator and the shipped checkpoint, where evaluated
+        (label, n)
+        for label, n in (("MUVLA navigator", "muvla_navigator"), ("MUVLA shipped", "muvla_shipped"))
+        if any(n in tree.eval_names(split) for split in EVAL_SPLITS)
     ]
+    return [(tables.AGENT_LABELS[n].replace(" (privileged)", ""), n) for n in names] + muvlas
 
 
 def _saved(image, path: Path, caption: str, absent: str) -> tuple[Path | None, str]:
