@@ -10,9 +10,6 @@ import pytest
 from lerobot_muvla.bench.cli import main as bench_main
 from lerobot_muvla.bench.train_bench import logged_means, run_train_benchmark
 from lerobot_muvla.data.fixture import build_fixture
-from tests.model_helpers import SMALL_TRAIN_FLAGS
-
-SMALL = SMALL_TRAIN_FLAGS
 
 
 def test_refuses_runs_longer_than_the_first_epoch_and_bad_input(tmp_path):
@@ -52,15 +49,17 @@ def test_refuses_a_long_run_no_slower_than_the_short_one(tmp_path, monkeypatch):
         run_train_benchmark("behavior_cloning", str(tmp_path), steps=(5, 25))
 
 
-@pytest.mark.slow  # four lerobot-train start-ups (~60 s)
+@pytest.mark.slow  # two lerobot-train start-ups on a fresh dataset (~60 s)
 def test_measures_the_real_lerobot_train_on_the_fixture(tmp_path, capsys):
+    """The default-size model on a dataset no process has loaded yet: its 29 extra steps (~3 s on 2
+    cores) must stand clear of the start-up's noise, with the Arrow cache built before either run."""
     stage2 = build_fixture(tmp_path / "data", stages=("stage2",))["stage2"]
-    argv = ["train", "--stage", "behavior_cloning", "--dataset", str(stage2), "--steps", "1", "3"]
+    argv = ["train", "--stage", "behavior_cloning", "--dataset", str(stage2), "--steps", "1", "30"]
     argv += ["--batch-size", "4", "--num-workers", "0", "--seconds", "1", "--keep", str(tmp_path / "runs")]
-    assert bench_main([*argv, "--json", "--", *SMALL]) == 0
+    assert bench_main([*argv, "--json"]) == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     runs = result["runs"]
-    rate = (3 - 1) * 4 / (runs["3"]["wall_s"] - runs["1"]["wall_s"])
+    rate = (30 - 1) * 4 / (runs["30"]["wall_s"] - runs["1"]["wall_s"])
     assert result["lerobot_train_samples_per_s"] == pytest.approx(rate, rel=0.02)
     assert result["model_only_samples_per_s"] > 0 and result["data_only_samples_per_s_one_core"] > 0
     assert result["data_only_window_reader_samples_per_s_one_core"] > 0 and result["reader"] == "window"

@@ -4,7 +4,7 @@
 epoch (every sample read from disk and encoded for the first time, as in every new run), and the
 rate is the difference: ``(long - short) * batch_size / (t_long - t_short)``. Start-up (imports,
 dataset and policy construction, DataLoader workers) and the final save are the same in both runs and
-cancel out. Beside it, the two halves apart: the data-only rate (LeRobotDataset items on one core,
+cancel out; the dataset's Arrow cache, which only a first load builds, is built before either run. Beside it, the two halves apart: the data-only rate (LeRobotDataset items on one core,
 what a DataLoader worker delivers) and the model-only rate (the same stage's forward + backward +
 AdamW on batches of the same dataset already in memory, the encoders running as in a first epoch:
 what the loop would reach if loading cost nothing). Together they say where the time goes.
@@ -190,16 +190,19 @@ def run_train_benchmark(
     work = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="muvla_bench_train_"))
     runs = {}
     try:
+        # The in-process halves run first: loading the dataset there builds its Arrow cache
+        # (~/.cache/huggingface/datasets), which the first lerobot-train run on a new dataset would
+        # otherwise pay alone, making the short run the slower one.
+        flags = lerobot_train_command(
+            stage, root, long, batch_size, num_workers, work / "model_only", extra or []
+        )
+        model_only = in_process_rates(flags[1:], batch_size, n_batches=model_batches, seconds=seconds)
         for n in (short, long):
             out = work / f"steps_{n}"
             shutil.rmtree(out, ignore_errors=True)
             cmd = lerobot_train_command(stage, root, n, batch_size, num_workers, out, extra or [])
             wall, log = timed_run(cmd, env)
             runs[n] = {"wall_s": round(wall, 2), **logged_means(log)}
-        flags = lerobot_train_command(
-            stage, root, long, batch_size, num_workers, work / "model_only", extra or []
-        )
-        model_only = in_process_rates(flags[1:], batch_size, n_batches=model_batches, seconds=seconds)
     finally:
         if not keep:
             shutil.rmtree(work, ignore_errors=True)
