@@ -35,6 +35,8 @@ ACTION_MOVE_FORWARD = 1
 ACTION_TURN_LEFT = 2
 ACTION_TURN_RIGHT = 3
 ACTION_NAMES: tuple[str, ...] = ("stop", "move_forward", "turn_left", "turn_right")
+# One letter per action id, for the action strings of the evaluation rows (episodes.jsonl "actions").
+ACTION_LETTERS = "SFLR"
 NUM_ACTIONS = 4
 
 # Agent and sensors (Habitat objectnav_hm3d).

@@ -22,7 +22,8 @@ from lerobot_muvla.report.targets import paired
 METRICS = (("success", "SR"), ("spl", "SPL"), ("soft_spl", "SoftSPL"), ("distance_to_goal", "DTG (m)"))
 
 
-def _load(spec: str):
+def load_spec(spec: str):
+    """A `[LABEL=]FOLDER[+FOLDER...]` argument: its label and its (joined) evaluation."""
     label, sep, folders = spec.partition("=")
     if not sep:
         label, folders = Path(spec).name, spec
@@ -62,10 +63,10 @@ def _interrupted(folder: Path, label: str):
 
 def compare(a_spec: str, b_specs: list[str]) -> dict:
     """{label, n, metrics, against: {label_b: {metric: {b, diff, se, n}}}}."""
-    label, a = _load(a_spec)
+    label, a = load_spec(a_spec)
     out = {"label": label, "n": a.n, "metrics": {m: a.value(m) for m, _ in METRICS}, "against": {}}
     for spec in b_specs:
-        label_b, b = _load(spec)
+        label_b, b = load_spec(spec)
         rows = {}
         for metric, _ in METRICS:
             diff, se, n = paired(a, b, metric)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lerobot_muvla.constants import (
+    ACTION_LETTERS,
     ACTION_MOVE_FORWARD,
     ACTION_NAMES,
     ACTION_STOP,
@@ -91,6 +92,7 @@ class ObjectNavSimulator:
         self.called_stop = False
         self.collided = False
         self.trajectory: list[tuple[float, float, float]] = [(self.x, self.y, self.yaw)]
+        self.actions: list[int] = []
         self.start_distance = self.world.nav.geodesic_distance(self.x, self.y, episode.goal)
         if not math.isfinite(self.start_distance):
             raise ValueError(
@@ -116,6 +118,7 @@ class ObjectNavSimulator:
                 f"valid ids: {ACTION_CHOICES}"
             )
         self.num_steps += 1
+        self.actions.append(int(action))
         self.collided = False
         if action == ACTION_STOP:
             self.called_stop = True
@@ -170,7 +173,9 @@ class ObjectNavSimulator:
         }
 
     def episode_row(self) -> dict:
-        """A per-episode result row (JSONL) with the metrics and what identifies the episode."""
+        """A per-episode result row (JSONL) with the metrics, what identifies the episode, and the
+        actions taken, one letter each (ACTION_LETTERS: S stop, F forward, L left, R right), so that
+        how an agent moves can be read from an evaluation afterwards (report/actions.py)."""
         e = self.episode
         return {
             "episode_id": e.episode_id,
@@ -181,6 +186,7 @@ class ObjectNavSimulator:
             "path_length": self.path_length,
             "called_stop": self.called_stop,
             **self.metrics(),
+            "actions": "".join(ACTION_LETTERS[a] for a in self.actions),
         }
 
 
