@@ -137,6 +137,18 @@ def test_merge_lets_a_dagger_shard_differ_only_in_its_per_shard_build_options():
     )
 
 
+def test_merge_reads_a_map_setting_missing_from_an_older_build_as_its_default():
+    """Demonstrations built before a MapConfig field existed merge with a DAgger shard that records
+    it at its default; a value other than the default still differs."""
+    from lerobot_muvla.data.map_config import MapConfig
+    from lerobot_muvla.data.merge import _shared
+
+    current = MapConfig().to_dict()
+    older = {k: v for k, v in current.items() if k != "crop_max_m"}
+    assert _shared({"map": older}, "map") == _shared({"map": current}, "map")
+    assert _shared({"map": older}, "map") != _shared({"map": {**current, "crop_max_m": 16.0}}, "map")
+
+
 def test_a_merged_dataset_merges_again(tmp_path):
     """Round 2 merges round 1's aggregate (which records merged_from) with its own driven episodes."""
     from lerobot_muvla.data.merge import merge_stage_datasets

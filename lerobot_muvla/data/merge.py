@@ -13,6 +13,7 @@ import os
 import shutil
 from pathlib import Path
 
+from lerobot_muvla.data.map_config import MapConfig
 from lerobot_muvla.data.writer import BUILD_INFO, _atomic_json, _replace_dir, read_build_info
 
 # Build settings that may differ between shards (everything else must match); merged_from is what an
@@ -29,6 +30,8 @@ PER_SHARD_BUILD_OPTIONS = (
 def _shared(build: dict, key: str):
     """A build setting without its per-shard options."""
     value = build.get(key)
+    if key == "map" and isinstance(value, dict):  # built before a MapConfig field existed: its default
+        value = MapConfig.from_dict(value).to_dict()
     if key == "build" and isinstance(value, dict):
         value = {k: v for k, v in value.items() if k not in PER_SHARD_BUILD_OPTIONS}
         # No filter reads {} from a BuildConfig and {stage: None, ...} from build_stages.py's flags.
