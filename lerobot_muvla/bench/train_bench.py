@@ -4,7 +4,8 @@
 epoch (every sample read from disk and encoded for the first time, as in every new run), and the
 rate is the difference: ``(long - short) * batch_size / (t_long - t_short)``. Start-up (imports,
 dataset and policy construction, DataLoader workers) and the final save are the same in both runs and
-cancel out; the dataset's Arrow cache, which only a first load builds, is built before either run. Beside it, the two halves apart: the data-only rate (LeRobotDataset items on one core,
+cancel out; the dataset's Arrow cache, which only a first load builds, is built before either run.
+Beside it, the two halves apart: the data-only rate (LeRobotDataset items on one core,
 what a DataLoader worker delivers) and the model-only rate (the same stage's forward + backward +
 AdamW on batches of the same dataset already in memory, the encoders running as in a first epoch:
 what the loop would reach if loading cost nothing). Together they say where the time goes.
