@@ -87,7 +87,6 @@ class ObjectNavSimulator:
         self.world = world if world is not None else load_world(episode.house_seed, episode.style)
         self._renderer = None
         self.x, self.y, self.yaw = episode.start_x, episode.start_y, wrap_angle(episode.start_yaw)
-        self.num_steps = 0
         self.path_length = 0.0
         self.called_stop = False
         self.collided = False
@@ -100,6 +99,10 @@ class ObjectNavSimulator:
                 f"in house {episode.house_seed}"
             )
         self.distance_to_goal = self.start_distance
+
+    @property
+    def num_steps(self) -> int:
+        return len(self.actions)
 
     @property
     def done(self) -> bool:
@@ -117,7 +120,6 @@ class ObjectNavSimulator:
                 f"action {action!r} ({type(action).__name__}) is not a Habitat ObjectNav action id; "
                 f"valid ids: {ACTION_CHOICES}"
             )
-        self.num_steps += 1
         self.actions.append(int(action))
         self.collided = False
         if action == ACTION_STOP:
