@@ -483,3 +483,56 @@ def test_stop_threshold_of_one_never_stops_unless_certain_and_zero_is_plain_argm
     logits = torch.randn(64, 4, 4)
     assert torch.equal(choose_actions(logits, stop_threshold=0.0), logits.argmax(-1))
     assert not (choose_actions(logits, stop_threshold=1.0) == 0).any()
+
+
+def test_no_turn_reversal_rules_out_only_the_opposite_turn_and_never_makes_a_stop():
+    from lerobot_muvla.model.network import choose_actions
+
+    # argmax turn_right (STOP second); argmax STOP; argmax turn_left
+    logits = torch.tensor([[2.0, 1.0, 0.5, 3.0], [3.0, 1.0, 0.0, 2.0], [0.0, 1.0, 3.0, 0.5]])
+    after = lambda action: torch.full((3,), action)  # noqa: E731
+    assert choose_actions(logits, previous=after(2)).tolist() == [1, 0, 2]  # the best other move, not STOP
+    assert choose_actions(logits, previous=after(3)).tolist() == [3, 0, 1]
+    for action in (-1, 0, 1):  # nothing before, or no turn: plain argmax
+        assert torch.equal(choose_actions(logits, previous=after(action)), logits.argmax(-1))
+    torch.manual_seed(0)
+    row = torch.tensor([0.0, 1.0, 2.0, 2.0])
+    drawn = choose_actions(row.expand(20000, 4), temperature=1.0, previous=torch.full((20000,), 2))
+    freq = torch.bincount(drawn, minlength=4).float() / len(drawn)
+    assert freq[0] == 0 and freq[3] == 0
+    assert torch.allclose(freq[1:3], row[1:3].softmax(-1), atol=0.015)
+
+
+def _reversals(chunks: torch.Tensor, previous: torch.Tensor | None = None) -> int:
+    seq = chunks if previous is None else torch.cat([previous[:, None], chunks], dim=1)
+    a, b = seq[:, :-1], seq[:, 1:]
+    return int((((a == 2) & (b == 3)) | ((a == 3) & (b == 2))).sum())
+
+
+def test_no_turn_reversal_decoding_is_plain_sequential_decoding_and_never_undoes_a_turn():
+    net = tiny_network(seed=1)
+    with torch.no_grad():  # peaked chunks that depend on the actions before
+        net.action_head.out.weight.mul_(10.0)
+        net.action_head.embed.weight.mul_(5.0)
+    net.eval()
+    batch = random_batch(net.cfg, 6, seed=3)
+    previous = torch.tensor([2, 3, 1, 0, 2, 3])
+    for before in (None, previous):
+        plain = net.generate_actions(**batch, speculate=False, no_turn_reversal=True, previous=before)
+        assert _reversals(plain, before) == 0
+        for guess in (None, torch.full((6,), 2), torch.full((6,), 3)):
+            fast = net.generate_actions(**batch, guess=guess, no_turn_reversal=True, previous=before)
+            assert torch.equal(fast, plain)
+    n = 200
+    many = {k: v[1:2].expand(n, *v.shape[1:]) for k, v in batch.items()}
+    before = torch.full((n,), 3)
+    torch.manual_seed(5)
+    free = net.generate_actions(**many, temperature=1.0, guess=before)
+    torch.manual_seed(5)
+    ruled = net.generate_actions(
+        **many, temperature=1.0, guess=before, no_turn_reversal=True, previous=before
+    )
+    assert _reversals(free, before) > 20  # this network does undo turns when let
+    assert _reversals(ruled, before) == 0
+    with pytest.raises(ValueError, match="previous"):
+        net.generate_actions(**batch, no_turn_reversal=True, previous=torch.zeros(2, dtype=torch.long))
