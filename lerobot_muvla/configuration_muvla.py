@@ -107,10 +107,6 @@ class MUVLAConfig(PreTrainedConfig, NetworkSettings):
     # (0: wherever it is the most likely). A policy that stops early, away from the goal, can be made
     # to stop only when sure; the best (or drawn) move is taken instead.
     stop_threshold: float = 0.0
-    # No turn right after the opposite turn (after turn_left, the move is chosen among the others
-    # than turn_right, and the other way round); STOP is decided as without it. A turn undone at the
-    # next step leaves the agent where it was, two steps of its budget spent.
-    no_turn_reversal: bool = False
 
     # ---- instruction
     instruction_max_length: int = 16  # task strings are tokenised to this many ids ("Find a chair." = 4)

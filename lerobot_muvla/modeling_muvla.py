@@ -529,7 +529,6 @@ class MUVLAPolicy(PreTrainedPolicy):
                 **inputs,
                 temperature=self.config.action_temperature,
                 stop_threshold=self.config.stop_threshold,
-                no_turn_reversal=self.config.no_turn_reversal,
             )
             .float()
             .unsqueeze(-1)
@@ -542,14 +541,11 @@ class MUVLAPolicy(PreTrainedPolicy):
         self._push_frame(batch)
         if not self._action_queue:
             last = self._last_action
-            last = last if last is not None and last.shape[0] == batch[RGB_KEY].shape[0] else None
             chunk = self.model.generate_actions(  # (B, K)
                 **self._inference_inputs(batch),
                 temperature=self.config.action_temperature,
                 stop_threshold=self.config.stop_threshold,
-                guess=last,
-                no_turn_reversal=self.config.no_turn_reversal,
-                previous=last,
+                guess=last if last is not None and last.shape[0] == batch[RGB_KEY].shape[0] else None,
             )
             for i in range(self.config.n_action_steps):
                 self._action_queue.append(chunk[:, i])

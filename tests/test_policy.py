@@ -477,19 +477,3 @@ def test_policy_inherits_the_network_settings_and_agrees_with_the_map_config():
     )
     assert moved.map_crop_m == 12.0 and moved.map_mark_goal is True and moved.map_crop_max_m == 24.0
     assert MapConfig.from_dict(moved.map_settings()).crop_max_m == 24.0  # what the online map step builds
-
-
-def test_no_turn_reversal_follows_the_action_the_policy_took_last():
-    policy = tiny_policy(n_action_steps=1, no_turn_reversal=True)
-    batch = train_batch(4)
-    policy.reset()
-    calls = []
-    generate = policy.model.generate_actions
-    policy.model.generate_actions = lambda **kw: calls.append(kw) or generate(**kw)
-    taken = [policy.select_action(inference_obs(batch, t)) for t in range(3)]
-    assert calls[0]["no_turn_reversal"] and calls[0]["previous"] is None  # nothing before the first
-    for t in (1, 2):
-        torch.testing.assert_close(calls[t]["previous"].float(), taken[t - 1].squeeze(-1))
-    policy.reset()
-    policy.select_action(inference_obs(batch, 0))
-    assert calls[-1]["previous"] is None  # a new episode forgets the last one's action

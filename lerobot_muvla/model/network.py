@@ -18,14 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from lerobot_muvla.constants import (
-    ACTION_MOVE_FORWARD,
-    ACTION_STOP,
-    ACTION_TURN_LEFT,
-    ACTION_TURN_RIGHT,
-    NUM_ACTIONS,
-    STAGES,
-)
+from lerobot_muvla.constants import ACTION_MOVE_FORWARD, ACTION_STOP, NUM_ACTIONS, STAGES
 from lerobot_muvla.model.backbone import build_llm, decoder_forward, embed_tokens, llm_hidden_size, lm_logits
 from lerobot_muvla.model.fusion import MapObservationFusion
 from lerobot_muvla.model.heads import ActionHead, RewardHead
@@ -124,46 +117,21 @@ def _check_images(name: str, x: torch.Tensor, shape: tuple) -> torch.Tensor:
     return x
 
 
-def _without_turn_reversal(logits: torch.Tensor, previous: torch.Tensor) -> torch.Tensor:
-    """Logits (..., A) with the turn opposite to ``previous`` (...) at -inf: after turn_left no
-    turn_right and the other way round; after any other action nothing changes."""
-    opposite = torch.full_like(previous, -1)
-    opposite = torch.where(
-        previous == ACTION_TURN_LEFT, torch.full_like(previous, ACTION_TURN_RIGHT), opposite
-    )
-    opposite = torch.where(
-        previous == ACTION_TURN_RIGHT, torch.full_like(previous, ACTION_TURN_LEFT), opposite
-    )
-    ruled_out = opposite[..., None] == torch.arange(logits.shape[-1], device=logits.device)
-    return logits.masked_fill(ruled_out, float("-inf"))
-
-
 def choose_actions(
-    logits: torch.Tensor,
-    temperature: float = 0.0,
-    stop_id: int = ACTION_STOP,
-    stop_threshold: float = 0.0,
-    previous: torch.Tensor | None = None,
+    logits: torch.Tensor, temperature: float = 0.0, stop_id: int = ACTION_STOP, stop_threshold: float = 0.0
 ) -> torch.Tensor:
     """Action ids from logits (..., A). ``temperature`` 0: argmax. > 0: the movement actions are
     drawn from softmax(logits / temperature) over them (torch's global RNG), which lets a policy
     that sees the same frame again (pressed against a wall) act differently. STOP, which ends an
     episode for good, is chosen only where it is the argmax and its probability (softmax at
     temperature 1) is at least ``stop_threshold``; elsewhere the best (or drawn) move is taken, so a
-    policy that stops too readily away from the goal can be made to stop only when it is sure.
-
-    ``previous`` (...), the action each position follows, rules out undoing a turn: after
-    turn_left the move is chosen among the others than turn_right, and the other way round. A
-    turn undone at the next step leaves the agent where it was, two steps of its budget spent.
-    STOP is decided on the unmasked logits, so a ruled-out turn never becomes a STOP."""
+    policy that stops too readily away from the goal can be made to stop only when it is sure."""
     greedy = logits.argmax(-1)
-    if temperature <= 0 and stop_threshold <= 0 and previous is None:
+    if temperature <= 0 and stop_threshold <= 0:
         return greedy
     stop = greedy == stop_id
     if stop_threshold > 0:
         stop = stop & (logits.softmax(-1)[..., stop_id] >= stop_threshold)
-    if previous is not None:
-        logits = _without_turn_reversal(logits, previous)
     moves = torch.cat([logits[..., :stop_id], logits[..., stop_id + 1 :]], dim=-1)
     if temperature <= 0:
         chosen = moves.argmax(-1)
@@ -532,13 +500,9 @@ class MUVLANetwork(nn.Module):
         temperature: float = 0.0,
         guess: torch.Tensor | None = None,
         stop_threshold: float = 0.0,
-        no_turn_reversal: bool = False,
-        previous: torch.Tensor | None = None,
     ):
         """Decoding of the next chunk: (B, K) long [, logits (B, K, A)]; greedy unless
-        ``temperature`` > 0, STOP only at probability >= ``stop_threshold``, and with
-        ``no_turn_reversal`` no turn right after the opposite turn, within the chunk and after
-        ``previous`` (B,), the action taken before it (None: nothing before; see choose_actions).
+        ``temperature`` > 0, STOP only at probability >= ``stop_threshold`` (see choose_actions).
 
         Exact greedy, with fewer LLM calls than one per step. Each LLM call reads the logits of
         several steps at once, their inputs being guesses that one action repeats (navigation
@@ -572,15 +536,7 @@ class MUVLANetwork(nn.Module):
         prefix_valid = seq.valid[:, :prefix_len]
         start_position = seq.position_ids[:, prefix_len - 1 : prefix_len]
         step_logits = head(hidden[:, prefix_len - 1 :])  # (B, 1 + n_guess, A)
-        follows = None  # the action each step is chosen after, where turns may not be undone
-        if no_turn_reversal:
-            before = torch.full((b, 1), -1, dtype=torch.long, device=step_logits.device)
-            if previous is not None:
-                if previous.shape != (b,):
-                    raise ValueError(f"previous: expected shape ({b},), got {tuple(previous.shape)}")
-                before = previous.long()[:, None].to(step_logits.device)
-            follows = before if guesses is None else torch.cat([before, guesses], dim=1)
-        predicted = choose_actions(step_logits, temperature, stop_threshold=stop_threshold, previous=follows)
+        predicted = choose_actions(step_logits, temperature, stop_threshold=stop_threshold)
         accepted = _accepted_steps(predicted, guesses)
         logits = step_logits.new_empty(b, k, step_logits.shape[-1])
         actions = torch.empty(b, k, dtype=torch.long, device=step_logits.device)
@@ -597,10 +553,7 @@ class MUVLANetwork(nn.Module):
                 self.llm, head.embed(inputs), mask, positions, cache, use_cache=True
             )
             step_logits = head(hidden)  # position j predicts a_{done+j}, if the guesses before it held
-            follows = inputs if no_turn_reversal else None
-            predicted = choose_actions(
-                step_logits, temperature, stop_threshold=stop_threshold, previous=follows
-            )
+            predicted = choose_actions(step_logits, temperature, stop_threshold=stop_threshold)
             accepted = _accepted_steps(predicted, inputs[:, 1:])
             logits[:, done : done + accepted] = step_logits[:, :accepted]
             actions[:, done : done + accepted] = predicted[:, :accepted]
