@@ -41,7 +41,8 @@ def action_stats(action_strings: list[str]) -> dict[str, float]:
     }
 
 
-def stats_of(spec: str) -> tuple[str, dict[str, float]]:
+def load_with_actions(spec: str):
+    """load_spec(spec), refusing an evaluation whose rows do not carry their actions."""
     label, result = load_spec(spec)
     missing = [r["episode_id"] for r in result.rows if "actions" not in r]
     if missing:
@@ -49,6 +50,11 @@ def stats_of(spec: str) -> tuple[str, dict[str, float]]:
             f"{spec}: {len(missing)} rows (first {missing[0]}) have no 'actions': evaluated before muvla-eval "
             "recorded them; evaluate again"
         )
+    return label, result
+
+
+def stats_of(spec: str) -> tuple[str, dict[str, float]]:
+    label, result = load_with_actions(spec)
     return label, action_stats([r["actions"] for r in result.rows])
 
 

@@ -29,7 +29,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from lerobot_muvla.constants import ACTION_LETTERS, CATEGORIES
-from lerobot_muvla.report.paired import load_spec
+from lerobot_muvla.report.actions import load_with_actions
 
 NEAR_M = 1.0  # geodesic metres to the nearest view point that count as "at the goal" but for stopping
 FAILURE_KINDS = ("goal_never_seen", "seen_never_near", "near_not_stopped")
@@ -129,13 +129,7 @@ def _episodes_for(summary: dict, override: str | None):
 def stats_of(spec: str, episode_file: str | None = None) -> tuple[str, dict[str, float]]:
     from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
 
-    label, result = load_spec(spec)
-    missing = [r["episode_id"] for r in result.rows if "actions" not in r]
-    if missing:
-        raise ValueError(
-            f"{spec}: {len(missing)} rows (first {missing[0]}) have no 'actions': evaluated before muvla-eval "
-            "recorded them; evaluate again"
-        )
+    label, result = load_with_actions(spec)
     episodes = {e.episode_id: e for e in _episodes_for(result.summary, episode_file)}
     unknown = [r["episode_id"] for r in result.rows if r["episode_id"] not in episodes]
     if unknown:
