@@ -49,6 +49,7 @@ def test_pinned_val_file_integrity(val_episodes):
         )
 
 
+@pytest.mark.slow  # as the other splits' regenerations; the file's integrity stays in the default run
 def test_pinned_val_file_regenerates_bit_identically():
     out = check_pinned_file("val", timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from lerobot_muvla.eval.cli import main as eval_main
-from lerobot_muvla.report.failures import failure_stats, main, replay, stats_of
+from lerobot_muvla.report.failures import chart, failure_stats, main, replay, stats_of
 
 
 def _rows(folder) -> list[dict]:
@@ -21,6 +21,9 @@ def test_replays_what_the_run_played_and_sorts_its_failures(tmp_path, capsys):
     label, stats = stats_of(f"oracle={run}")
     assert label == "oracle" and stats["episodes"] == 3 and stats["failures"] == 0
     assert stats["goal_seen_share"] == 1.0  # the oracle walks up to the goal and looks at it
+    assert main([f"oracle={run}", "--chart", str(tmp_path / "ended.png")]) == 0
+    assert "| oracle | 3 | 0 | 0 | 0 | 0 | 0 | 1.000 |" in capsys.readouterr().out
+    assert (tmp_path / "ended.png").stat().st_size > 0
 
     # The same episodes played otherwise: a spin in place (the goal can only be seen from the
     # start), and forward moves without a STOP.
@@ -63,6 +66,7 @@ def test_failure_kinds_counted_by_hand():
         {"first_seen": None, "first_mapped": None, "failure": "goal_never_seen"},
     ]
     stats = failure_stats(rows, replays)
+    assert chart({"A": stats, "B": stats}, "t").size == (960, 520)
     assert (stats["goal_never_seen"], stats["seen_never_near"], stats["near_not_stopped"]) == (1, 1, 1)
     assert stats["failures"] == 3 and stats["failures_ended_by_stop"] == 1
     assert stats["goal_seen_share"] == 0.75 and stats["median_first_seen_step"] == 10

@@ -155,6 +155,26 @@ def markdown(stats: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
+OUTCOMES = (
+    ("success", "success"),
+    ("goal never seen", "goal_never_seen"),
+    ("seen, never within 1 m", "seen_never_near"),
+    ("within 1 m, not stopped", "near_not_stopped"),
+)
+
+
+def chart(stats: dict[str, dict[str, float]], title: str):
+    """Grouped bars: the share of episodes that ended each way, one bar per run."""
+    from lerobot_muvla.report.plots import bar_chart
+
+    series = {}
+    for label, s in stats.items():
+        n = max(s["episodes"], 1)
+        shares = {"success": (s["episodes"] - s["failures"]) / n} | {k: s[k] / n for k in FAILURE_KINDS}
+        series[label] = [shares[key] for _, key in OUTCOMES]
+    return bar_chart([name for name, _ in OUTCOMES], series, title, "share of episodes")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m lerobot_muvla.report.failures", description=__doc__.splitlines()[0]
@@ -164,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         "--episode-file", help="the episode file the runs played (default: the one summary.json names)"
     )
     p.add_argument("--json", action="store_true", help="print JSON instead of the markdown table")
+    p.add_argument("--chart", metavar="PNG", help="also draw how the episodes ended, as grouped bars")
+    p.add_argument("--title", default="How the episodes ended", help="the chart's title")
     args = p.parse_args(argv)
     try:
         stats = dict(stats_of(spec, args.episode_file) for spec in args.folders)
@@ -171,6 +193,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"failures: {err}", file=sys.stderr)
         return 1
     print(json.dumps(stats, indent=2) if args.json else markdown(stats))
+    if args.chart:
+        from lerobot_muvla.report.plots import save_png
+
+        save_png(chart(stats, args.title), args.chart)
     return 0
 
 
