@@ -69,6 +69,7 @@ def test_failure_kinds_counted_by_hand():
     assert chart({"A": stats, "B": stats}, "t").size == (960, 520)
     assert (stats["goal_never_seen"], stats["seen_never_near"], stats["near_not_stopped"]) == (1, 1, 1)
     assert stats["failures"] == 3 and stats["failures_ended_by_stop"] == 1
+    assert stats["seen_never_near_mapped"] == 1
     assert stats["goal_seen_share"] == 0.75 and stats["median_first_seen_step"] == 10
     assert stats["sr_when_seen"] == pytest.approx(1 / 3) and stats["goal_mapped_share"] == 0.5
 

@@ -7,7 +7,8 @@ A failed ObjectNav episode failed in one of three places, and each points to a d
 - ``goal_never_seen``: no pixel of the goal category came into view (semantic frame, within the
   depth sensor's range): the search went elsewhere, an exploration failure;
 - ``seen_never_near``: the goal was in view but the agent never came within ``NEAR_M`` of a view
-  point of it: a failure to head for what it saw;
+  point of it: a failure to head for what it saw (``seen_never_near_mapped`` of them had it on
+  the map as well);
 - ``near_not_stopped``: it came within ``NEAR_M`` and did not end the episode at the goal: stopping.
 
 Over all episodes it also gives the share whose goal came into view, the median step it first did,
@@ -99,6 +100,9 @@ def failure_stats(rows: list[dict], replays: list[dict]) -> dict[str, float]:
     stats: dict[str, float] = {"episodes": len(rows), "failures": len(failed)}
     for kind in FAILURE_KINDS:
         stats[kind] = sum(p["failure"] == kind for _, p in failed)
+    stats["seen_never_near_mapped"] = sum(
+        p["failure"] == "seen_never_near" and p["first_mapped"] is not None for _, p in failed
+    )  # the goal was marked on the map the policy reads, and still not reached
     stats["failures_ended_by_stop"] = sum(bool(r["called_stop"]) for r, _ in failed)
     stats["goal_seen_share"] = len(seen) / max(len(rows), 1)
     stats["median_first_seen_step"] = (
