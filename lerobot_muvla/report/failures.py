@@ -130,7 +130,9 @@ def _episodes_for(summary: dict, override: str | None):
     raise ValueError("summary.json names neither an episode file nor a split: pass --episode-file")
 
 
-def stats_of(spec: str, episode_file: str | None = None) -> tuple[str, dict[str, float]]:
+def replays_of(spec: str, episode_file: str | None = None) -> tuple[str, list[dict], list[dict]]:
+    """A run's label, its rows and their replays (replay's dicts, in row order): what the counts
+    are made of, for questions that compare runs episode by episode."""
     from lerobot_muvla.envs.objectnav_env import ObjectNavEnv
 
     label, result = load_with_actions(spec)
@@ -140,7 +142,12 @@ def stats_of(spec: str, episode_file: str | None = None) -> tuple[str, dict[str,
         raise ValueError(f"{spec}: episode {unknown[0]} is not in the episode file ({len(unknown)} missing)")
     env = ObjectNavEnv(episodes=[episodes[r["episode_id"]] for r in result.rows], render_mode=None)
     replays = [replay(env, r) for r in tqdm(result.rows, desc=f"replay {label}", unit="ep")]
-    return label, failure_stats(result.rows, replays)
+    return label, result.rows, replays
+
+
+def stats_of(spec: str, episode_file: str | None = None) -> tuple[str, dict[str, float]]:
+    label, rows, replays = replays_of(spec, episode_file)
+    return label, failure_stats(rows, replays)
 
 
 def markdown(stats: dict[str, dict[str, float]]) -> str:
