@@ -50,11 +50,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="draw the episode's goal category in the map image's goal colour (MapConfig.mark_goal)",
     )
     p.add_argument(
+        "--map-crop-m",
+        type=float,
+        default=MapConfig.crop_m,
+        help="side (m) of the map image's fixed crop around the agent (MapConfig.crop_m; default 8)",
+    )
+    p.add_argument(
         "--map-crop-max-m",
         type=float,
         default=MapConfig.crop_max_m,
-        help="enlarge the map image's crop with the explored area, from 8 m up to this side "
-        "(MapConfig.crop_max_m; default 0: the fixed 8 m crop)",
+        help="enlarge the map image's crop with the explored area, from --map-crop-m up to this side "
+        "(MapConfig.crop_max_m; default 0: the fixed crop)",
     )
     p.add_argument(
         "--no-compress",
@@ -94,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
                 sensor_width=args.image_size,
                 sensor_height=args.image_size,
                 mark_goal=args.mark_goal,
+                crop_m=args.map_crop_m,
                 crop_max_m=args.map_crop_max_m,
             ),
         )

@@ -143,3 +143,16 @@ def test_enlarging_crop_still_draws_one_cell_walls():
         wall = np.all(img == PALETTE[3], axis=-1)
         rows = slice(64 - int(4 * 128 / crop), 64 + int(4 * 128 / crop))  # the wall's 9 m, less the ends
         assert wall.any(axis=1)[rows].all()  # facing +y (north), east is right: a vertical line
+
+
+def test_wide_fixed_crop_still_draws_one_cell_walls():
+    """A fixed 16 m crop (collect.py --map-crop-m 16) has 2.5-cell pixels: sampled like an enlarged
+    crop's, a one-cell wall shows wherever it lies, not only where a pixel's centre falls on it."""
+    ego = EgoMapRenderer(crop_m=16.0)
+    for col in range(295, 300):  # the wall 2.75 ... 2.95 m to the east
+        labels = np.zeros((M, M), np.uint8)
+        labels[150:330, 150:330] = 1
+        labels[150:330, col] = 3
+        img = ego.render_labels(labels, np.array([0.0, 0.0, math.pi / 2]))
+        wall = np.all(img == PALETTE[3], axis=-1)
+        assert wall.any(axis=1)[64 - 32 : 64 + 32].all(), col

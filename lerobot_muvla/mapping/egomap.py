@@ -11,7 +11,8 @@ arrow at the centre pointing up. Each output pixel takes the highest-priority la
 With ``crop_max_m`` > ``crop_m`` the crop is the paper's "dynamically enlarging" one: it grows with
 the explored area, in steps of half ``crop_m``, to the smallest side whose inscribed disc holds
 every explored cell (at most ``crop_max_m``), so that frontiers far from the agent stay in view.
-Beyond crop_m the samples per pixel grow with the scale, so that one-cell walls still show.
+Wherever a pixel spans more than two cells (an enlarged crop, or a fixed one wider than 12.8 m at
+128 px) the samples per pixel grow with the scale, so that one-cell walls still show.
 """
 
 from __future__ import annotations
@@ -197,9 +198,9 @@ class EgoMapRenderer:
         labels = np.ascontiguousarray(labels, np.uint8)
         if crop_m is None:
             crop_m = self.crop_for(labels, pose)
-        supersample = self.supersample
-        if crop_m > self.crop_m:  # enlarged: enough samples that their 2 x 2 cells cover each pixel
-            supersample = max(supersample, math.ceil(crop_m / self.size / self.cell_size / 2 - 1e-9))
+        # Pixels wider than two cells (an enlarged or a wide fixed crop) get enough samples that
+        # their 2 x 2 cells cover each pixel; the default 8 m crop (1.25 cells per pixel) needs one.
+        supersample = max(self.supersample, math.ceil(crop_m / self.size / self.cell_size / 2 - 1e-9))
         _render(
             labels,
             pose[0],
