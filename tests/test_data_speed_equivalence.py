@@ -181,10 +181,10 @@ def _reference_egomap(labels: np.ndarray, pose, crop_m: float, size: int) -> np.
 def test_egomap_fast_path_equals_the_rule_inside_and_at_the_map_edge():
     rng = np.random.default_rng(3)
     labels = rng.integers(0, 19, size=(96, 96)).astype(np.uint8)
-    renderer = EgoMapRenderer(crop_m=8.0, size=64)
+    renderer = EgoMapRenderer(crop_m=8.0, size=128)  # 1.25 cells per pixel: one sample per pixel
     for pose in [(0.0, 0.0, 0.3), (2.1, -1.7, 2.9), (2.3, 2.35, -1.2), (-2.5, 0.4, 0.0), (9.0, 9.0, 1.0)]:
         np.testing.assert_array_equal(
-            renderer.render_labels(labels, np.array(pose)), _reference_egomap(labels, pose, 8.0, 64)
+            renderer.render_labels(labels, np.array(pose)), _reference_egomap(labels, pose, 8.0, 128)
         )
 
 
