@@ -156,3 +156,11 @@ def test_wide_fixed_crop_still_draws_one_cell_walls():
         img = ego.render_labels(labels, np.array([0.0, 0.0, math.pi / 2]))
         wall = np.all(img == PALETTE[3], axis=-1)
         assert wall.any(axis=1)[64 - 32 : 64 + 32].all(), col
+
+
+@pytest.mark.parametrize("crop_m", [0.0, -8.0])
+def test_map_config_refuses_a_crop_that_is_not_positive(crop_m):
+    from lerobot_muvla.data.map_config import MapConfig
+
+    with pytest.raises(ValueError, match="crop_m"):
+        MapConfig(crop_m=crop_m)

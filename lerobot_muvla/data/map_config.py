@@ -28,6 +28,8 @@ class MapConfig:
     mark_goal: bool = False
 
     def __post_init__(self):
+        if not self.crop_m > 0:
+            raise ValueError(f"MapConfig crop_m={self.crop_m} must be > 0 (the map image's side in metres)")
         if self.crop_max_m and self.crop_max_m < self.crop_m:
             raise ValueError(
                 f"MapConfig crop_max_m={self.crop_max_m} must be 0 (a fixed crop) or >= crop_m={self.crop_m}"
