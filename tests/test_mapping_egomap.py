@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from lerobot_muvla.constants import CATEGORY_INDEX
+from lerobot_muvla.data.map_config import MapConfig
 from lerobot_muvla.mapping import (
     CH_CATEGORY0,
     CH_EXPLORED,
@@ -160,7 +161,5 @@ def test_wide_fixed_crop_still_draws_one_cell_walls():
 
 @pytest.mark.parametrize("crop_m", [0.0, -8.0])
 def test_map_config_refuses_a_crop_that_is_not_positive(crop_m):
-    from lerobot_muvla.data.map_config import MapConfig
-
     with pytest.raises(ValueError, match="crop_m"):
         MapConfig(crop_m=crop_m)
