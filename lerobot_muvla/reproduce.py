@@ -118,6 +118,7 @@ class Profile:
     env: dict[str, str]
     results: str
     images: str
+    notes: list[str] = field(default_factory=list)  # hand-written Markdown the report links (report --notes)
     navigator: CollectSpec | None = None  # the navigator's demonstrations (ablation "navigator")
     navigator_splits: list[str] = field(default_factory=list)
 
@@ -249,6 +250,7 @@ def load_profile(path: str | os.PathLike) -> Profile:
         env=dict(env),
         results=report.get("results", str, "{out}/RESULTS.md"),
         images=report.get("images", str, "{out}/images"),
+        notes=report.names("notes", None, []),
         navigator=_collect_spec(path, "navigator.collect", nav.get("collect", dict)) if nav else None,
         navigator_splits=nav.names("splits", EVAL_SPLITS, ["val"]) if nav else [],
     )
@@ -271,6 +273,9 @@ def _check_profile(p: Profile) -> None:
     unknown = [a for a in p.ablations if a not in known]
     if unknown:
         raise ProfileError(f"{p.path}: ablations {unknown} are not in {p.recipes / ABLATIONS_FILE}")
+    absent = [n for n in p.notes if not (REPO / n).is_file()]
+    if absent:
+        raise ProfileError(f"{p.path}: report.notes {absent}: no such file in the repository")
     if p.eval.main_ablation not in p.ablations:
         raise ProfileError(
             f"{p.path}: eval.main_ablation = {p.eval.main_ablation!r} is not in the profile's ablations"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -312,3 +313,67 @@ def test_missing_notes_file_is_an_error_and_keeps_the_old_report(tmp_path, capsy
     assert rc == 2 and results.read_text() == "old report\n"
     err = capsys.readouterr().err
     assert "--notes" in err and "absent.md" in err
+
+
+def test_shipped_section_pairs_the_checkpoint_with_its_demonstrators_and_checks_the_floor(tmp_path):
+    write_eval(tmp_path, "val", "fbe", 0.7, 0.35)
+    write_eval(tmp_path, "val", "l3mvn", 0.6, 0.4)
+    write_eval(tmp_path, "val", "muvla_shipped", 0.5, 0.2)
+    write_eval(tmp_path, "val_large", "muvla_shipped", 0.3, 0.1)  # no explorers there
+    results = tmp_path / "RESULTS.md"
+    rc = cli.main([str(tmp_path), "--results", str(results), "--images", str(tmp_path / "i"), "--no-replay"])
+    assert rc == 0
+    text = results.read_text()
+    section = text[text.index("## The shipped checkpoint") : text.index("## Table 1")]
+    assert "**The floor (SR ≥ 0.5 and SPL ≥ 0.25 on val): not met** (SR 0.500 and SPL 0.200)" in section
+    assert (
+        "**The goal (at or above the demonstrators): not evaluable** (not run: val_open_plan: shipped, FBE, "
+        "L3MVN-style; val_large: FBE, L3MVN-style)" in section
+    )
+    assert "| shipped (20 episodes) | 0.500 | 0.200 |" in section
+    assert "| shipped − FBE (paired, ± SE) | -0.200 ± " in section and "| L3MVN-style | 0.600 | 0.400 |" in section
+    large = section[section.index("**val_large**") :]
+    assert "| shipped (20 episodes) | 0.300 | 0.100 |" in large and "paired" not in large  # nothing to pair with
+    assert "`python -m lerobot_muvla.report.paired shipped=OUT/eval/val/muvla_shipped FBE=OUT/eval/val/fbe " in section
+    assert "How the episodes ended: not computed (--no-replay)." in section
+    for split in ("val", "val_open_plan", "val_large"):
+        write_eval(tmp_path, split, "fbe", 0.4, 0.2)
+        write_eval(tmp_path, split, "l3mvn", 0.5, 0.2)
+        write_eval(tmp_path, split, "muvla_shipped", 0.5, 0.25)
+    assert cli.main([str(tmp_path), "--results", str(results), "--images", str(tmp_path / "i"), "--no-replay"]) == 0
+    text = results.read_text()
+    assert "**The floor (SR ≥ 0.5 and SPL ≥ 0.25 on val): met**" in text
+    assert "**The goal (at or above FBE and L3MVN-style on SR and SPL, every split): met**" in text
+    assert "  - val_large SR: shipped 0.500, L3MVN-style 0.500 (paired +0.000 ± 0.000)" in text
+
+
+def test_shipped_section_replays_the_failures_and_draws_them(tmp_path, capsys):
+    from lerobot_muvla.eval.cli import main as eval_main
+
+    played = tmp_path / "played"
+    assert eval_main(["--agent", "oracle", "--episodes", "2", "--json", "--out", str(played)]) == 0
+    capsys.readouterr()
+    for name in ("muvla_shipped", "fbe", "l3mvn"):  # the same two val episodes under each name
+        folder = tmp_path / "out" / "eval" / "val" / name
+        folder.mkdir(parents=True)
+        for f in ("summary.json", "episodes.jsonl"):
+            (folder / f).write_bytes((played / f).read_bytes())
+    results, images = tmp_path / "docs" / "RESULTS.md", tmp_path / "docs" / "images"
+    assert cli.main([str(tmp_path / "out"), "--results", str(results), "--images", str(images)]) == 0
+    text = results.read_text()
+    assert "| shipped | 2 | 0 | 0 | 0 | 0 | 0 | 1.000 |" in text
+    assert "Command: `python -m lerobot_muvla.report.failures shipped=OUT/eval/val/muvla_shipped" in text
+    assert "](images/failures_val.png)" in text and Image.open(images / "failures_val.png").size[0] > 100
+
+
+def test_notes_default_to_the_run_profiles_report_notes(tmp_path):
+    make_tree(tmp_path)
+    doc = json.loads((tmp_path / "profile.json").read_text())
+    doc["profile"]["report"] = {"notes": ["docs/notes/navigator.md"]}
+    (tmp_path / "profile.json").write_text(json.dumps(doc))
+    results = tmp_path / "RESULTS.md"
+    assert cli.main([str(tmp_path), "--results", str(results), "--images", str(tmp_path / "i"), "--no-replay"]) == 0
+    text = results.read_text()
+    link = Path(os.path.relpath(REPO / "docs" / "notes" / "navigator.md", tmp_path)).as_posix()
+    assert f"Written by hand in [navigator.md]({link}):" in text
+    assert f"- [What limits it]({link}#what-limits-it)" in text

@@ -239,6 +239,10 @@ def test_profile_errors_name_the_key(tmp_path):
         R.load_profile(_profile(tmp_path, heldout={"episodes": 2, "first_house": 1, "episodes_per_house": 2}))
     with pytest.raises(R.ProfileError, match=r"eval.episodes = 0: must be >= 1"):
         R.load_profile(_profile(tmp_path, eval={"episodes": 0}))
+    with pytest.raises(R.ProfileError, match=r"report.notes \['docs/notes/nowhere.md'\]: no such file"):
+        R.load_profile(_profile(tmp_path, report={"notes": ["docs/notes/nowhere.md"]}))
+    with pytest.raises(R.ProfileError, match=r"report.notes = 'docs/notes/navigator.md': expected list"):
+        R.load_profile(_profile(tmp_path, report={"notes": "docs/notes/navigator.md"}))
     with pytest.raises(
         R.ProfileError, match=r"'reward_turning' trains stage 3 on stages/reward_turning/stage3"
     ):

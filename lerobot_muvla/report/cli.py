@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from lerobot_muvla.atomic_write import write_text_atomic
-from lerobot_muvla.report import figures, plots, tables, targets
+from lerobot_muvla.report import figures, plots, shipped, tables, targets
 from lerobot_muvla.report.results import OutTree
 from lerobot_muvla.sim.episodes import EVAL_SPLITS
 
@@ -104,6 +104,7 @@ def render(
     results: Path,
     command: str,
     notes: list[str] | None = None,
+    shipped_text: str = shipped.NOT_RUN,
 ) -> str:
     descriptions = tree.ablation_descriptions()
     t2, s2 = tables.ablation_table(tree, tables.TABLE2, descriptions)
@@ -125,6 +126,9 @@ def render(
         tables.scale_section(tree),
         f"Rows with results: Table 2 {s2}. Table 3 {s3}. Table 4 {s4}.",
         "",
+        "## The shipped checkpoint",
+        "",
+        shipped_text,
         "## Table 1: agents and MUVLA",
         "",
         tables.table1(tree),
@@ -189,6 +193,13 @@ def notes_section(paths: list[str], results: Path) -> list[str]:
     return ["## Notes by hand", "", *lines] if lines else []
 
 
+def profile_notes(tree: OutTree) -> list[str]:
+    """The notes the run's profile names (report.notes, repository-relative): the default of --notes,
+    so that `make reproduce` and a report run by hand link the same hand-written pages."""
+    report = ((tree.profile() or {}).get("profile") or {}).get("report") or {}
+    return [str(REPO / name) for name in report.get("notes", [])]
+
+
 def github_anchor(heading: str) -> str:
     """The fragment GitHub gives a heading: lower case, punctuation dropped, spaces to hyphens."""
     kept = "".join(c for c in heading.lower() if c.isalnum() or c in " -_")
@@ -200,15 +211,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("out", help="the reproduce output folder")
     p.add_argument("--results", default="docs/RESULTS.md", help="Markdown file to write")
     p.add_argument("--images", default="docs/images/results", help="folder for the PNG plots")
-    p.add_argument("--no-replay", action="store_true", help="skip the replayed trajectory figure")
+    p.add_argument(
+        "--no-replay",
+        action="store_true",
+        help="skip the replays: the trajectory figure and the shipped checkpoint's failure breakdown",
+    )
     p.add_argument("--episode", default=None, help="val episode id of the trajectory figure")
     p.add_argument("--muvla", default="full", help="ablation whose checkpoint the trajectory figure replays")
     p.add_argument(
         "--notes",
         action="append",
-        default=[],
+        default=None,
         metavar="FILE",
-        help="Markdown written by hand to link, with its sections, at the end (repeatable)",
+        help="Markdown written by hand to link, with its sections, at the end (repeatable; default: the "
+        "run profile's report.notes)",
     )
     return p
 
@@ -219,14 +235,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         tree = OutTree(args.out)
         results, images = Path(args.results), Path(args.images)
-        notes = notes_section(args.notes, results)
+        notes = notes_section(profile_notes(tree) if args.notes is None else args.notes, results)
         figs = draw_figures(tree, images, not args.no_replay, args.episode, args.muvla)
+        shipped_text, shipped_charts = shipped.section(tree, images, results, not args.no_replay)
         command = shlex.join(["python", "-m", "lerobot_muvla.report", *argv])
-        text = render(tree, figs, results, command, notes)
+        text = render(tree, figs, results, command, notes, shipped_text)
     except (FileNotFoundError, ValueError) as e:
         print(f"report: {e}", file=sys.stderr)
         return 2
     write_text_atomic(results, text)
-    drawn = [str(p) for p, _ in figs.values() if p is not None]
+    drawn = [str(p) for p, _ in figs.values() if p is not None] + [str(p) for p in shipped_charts]
     print(f"report: wrote {results} and {len(drawn)} plots under {images}")
     return 0
