@@ -63,6 +63,13 @@ def build_parser() -> argparse.ArgumentParser:
         "(MapConfig.crop_max_m; default 0: the fixed crop)",
     )
     p.add_argument(
+        "--map-horizon-px",
+        type=int,
+        default=MapConfig.horizon_px,
+        help="width (px) of the map image's horizon ring: the frontiers and the goal beyond the crop, "
+        "by bearing (MapConfig.horizon_px; default 0: none)",
+    )
+    p.add_argument(
         "--no-compress",
         action="store_true",
         help="store episode files uncompressed (~100 KB/frame, not ~4 KB)",
@@ -102,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
                 mark_goal=args.mark_goal,
                 crop_m=args.map_crop_m,
                 crop_max_m=args.map_crop_max_m,
+                horizon_px=args.map_horizon_px,
             ),
         )
         summary = collect(cfg)

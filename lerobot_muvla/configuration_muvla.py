@@ -158,6 +158,7 @@ class MUVLAConfig(PreTrainedConfig, NetworkSettings):
     map_min_depth: float = _MAP.min_depth
     map_max_depth: float = _MAP.max_depth
     map_mark_goal: bool = _MAP.mark_goal
+    map_horizon_px: int = _MAP.horizon_px  # > 0: the map image's horizon ring (MapConfig)
 
     # ---- normalisation: images IDENTITY (the network normalises inside), state only feeds the
     # mapper (raw pose needed; MEAN_STD allowed, the map step runs before the normaliser), ACTION

@@ -163,3 +163,64 @@ def test_wide_fixed_crop_still_draws_one_cell_walls():
 def test_map_config_refuses_a_crop_that_is_not_positive(crop_m):
     with pytest.raises(ValueError, match="crop_m"):
         MapConfig(crop_m=crop_m)
+
+
+def _ring_labels(m=400):
+    """Drawing labels: explored around the agent at the map centre, an explored patch 5-7 m along +x
+    (its edge a frontier beyond the 8 m crop) and a chair 5 m along +y."""
+    from lerobot_muvla.mapping.projection import LABEL_CATEGORY0, LABEL_EXPLORED
+
+    half = m // 2
+    labels = np.zeros((m, m), np.uint8)
+    labels[half - 20 : half + 20, half - 20 : half + 20] = LABEL_EXPLORED
+    labels[half - 5 : half + 5, half + 100 : half + 140] = LABEL_EXPLORED
+    labels[half + 100 : half + 104, half - 2 : half + 2] = LABEL_CATEGORY0 + CATEGORY_INDEX["chair"]
+    return labels
+
+
+def test_horizon_ring_shows_what_lies_beyond_the_crop_by_bearing():
+    from lerobot_muvla.mapping.egomap import HORIZON_EMPTY_COLOR, HORIZON_GOAL_COLOR
+
+    labels, ego = _ring_labels(), EgoMapRenderer(horizon_px=4)
+    sides = {"top": (1, 64), "left": (64, 1), "right": (64, 126), "bottom": (126, 64)}
+
+    def ring(yaw, goal):
+        img = ego.render_labels(labels, np.array([0.0, 0.0, yaw]), goal=goal)
+        return {side: tuple(int(v) for v in img[p]) for side, p in sides.items()}
+
+    facing_x = ring(0.0, "chair")  # +x ahead, +y on the left
+    assert facing_x["left"] == HORIZON_GOAL_COLOR
+    assert facing_x["top"][0] == 0 and facing_x["top"][2] == 0 and facing_x["top"][1] > 200  # a near frontier
+    assert facing_x["right"] == facing_x["bottom"] == HORIZON_EMPTY_COLOR
+    facing_y = ring(math.pi / 2, "chair")  # the same map turned: the marks turn with the heading
+    assert facing_y["top"] == HORIZON_GOAL_COLOR and facing_y["right"] == facing_x["top"]
+    assert ring(0.0, None)["left"] == HORIZON_EMPTY_COLOR  # no goal marked: the chair is not shown
+    # Inside the ring the image is the plain renderer's, pixel for pixel.
+    inner = (slice(4, -4), slice(4, -4))
+    plain = EgoMapRenderer().render_labels(labels, np.array([0.0, 0.0, 0.3]), goal="chair")
+    assert np.array_equal(ego.render_labels(labels, np.array([0.0, 0.0, 0.3]), goal="chair")[inner], plain[inner])
+
+
+def test_horizon_ring_fades_with_the_frontier_distance_and_ignores_specks():
+    from lerobot_muvla.mapping.projection import LABEL_EXPLORED
+
+    ego, m = EgoMapRenderer(horizon_px=4), 800
+    half = m // 2
+
+    def top_green(start_cells, rows=5, cols=40):
+        """The green at the top of the ring for an explored patch start_cells ahead (+x)."""
+        labels = np.zeros((m, m), np.uint8)
+        labels[half - 20 : half + 20, half - 20 : half + 20] = LABEL_EXPLORED
+        labels[half - rows : half + rows, half + start_cells : half + start_cells + cols] = LABEL_EXPLORED
+        return int(ego.render_labels(labels, np.array([0.0, 0.0, 0.0]))[1, 64, 1])
+
+    assert top_green(100) > top_green(200) > top_green(300) > top_green(340)  # 5, 10, 15, 17 m
+    assert top_green(340) == top_green(380)  # from HORIZON_FAR_M on: the faintest green
+    assert top_green(100, rows=1, cols=2) == 0  # a 2 x 2 speck is a gap in the fill, not a frontier
+
+
+def test_horizon_ring_width_is_checked():
+    with pytest.raises(ValueError, match="horizon_px"):
+        MapConfig(horizon_px=32)  # a quarter of the 128 px image
+    with pytest.raises(ValueError, match="horizon_px"):
+        EgoMapRenderer(horizon_px=-1)

@@ -85,15 +85,19 @@ def test_mapstream_marks_the_goal_and_refuses_a_missing_one():
 
 
 def test_online_map_reads_the_goal_from_the_task():
+    """The online map is the data pipeline's, the goal marked and the horizon ring drawn as the
+    policy's map settings say."""
     from lerobot.envs.utils import preprocess_observation
 
     from lerobot_muvla.configuration_muvla import MAP_KEY
+    from lerobot_muvla.mapping.egomap import HORIZON_EMPTY_COLOR, HORIZON_GOAL_COLOR
     from lerobot_muvla.modeling_muvla import MUVLAPolicy
     from lerobot_muvla.processor_muvla import make_muvla_pre_post_processors
     from tests.test_policy import tiny_config
 
+    ring_colors = {HORIZON_EMPTY_COLOR, HORIZON_GOAL_COLOR} | {(0, g, 0) for g in range(80, 256)}
     env, frames = _frames(3)
-    cfg = tiny_config(map_mark_goal=True)
+    cfg = tiny_config(map_mark_goal=True, map_horizon_px=4)
     MUVLAPolicy(cfg).reset()
     pre, _ = make_muvla_pre_post_processors(cfg)
     stream = MapStream(MapConfig.from_dict(cfg.map_settings()))
@@ -108,6 +112,7 @@ def test_online_map_reads_the_goal_from_the_task():
         got = pre(o)[MAP_KEY][0]
         ref = stream.update(obs["depth"][None], obs["semantic"][None], obs["agent_pos"][None])[0]
         assert torch.equal(got, torch.from_numpy(ref).permute(2, 0, 1).float() / 255.0)
+    assert {tuple(c) for c in ref[0, :].tolist()} <= ring_colors  # the top row is the ring
     o = preprocess_observation(
         {
             k: ({kk: vv[None] for kk, vv in v.items()} if isinstance(v, dict) else v[None])

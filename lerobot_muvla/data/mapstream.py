@@ -47,7 +47,9 @@ class MapStream:
             min_depth=c.min_depth,
             max_depth=c.max_depth,
         )
-        self.renderer = EgoMapRenderer(crop_m=c.crop_m, size=c.image_size, crop_max_m=c.crop_max_m)
+        self.renderer = EgoMapRenderer(
+            crop_m=c.crop_m, size=c.image_size, crop_max_m=c.crop_max_m, horizon_px=c.horizon_px
+        )
         self.summaries = [TrajectorySummary() for _ in range(num_envs)]
         self._caches: list[dict] = [{} for _ in range(num_envs)]  # find_objects' per-map component cache
         self.goals: list[str | None] = [None] * num_envs  # drawn only with config.mark_goal

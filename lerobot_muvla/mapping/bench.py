@@ -40,7 +40,8 @@ def _time_calls(fn, args_list, repeats: int = 1) -> float:
 
 def time_mapper(house, world_poses: np.ndarray, image_size: int = 128) -> dict[str, float]:
     """Per-frame milliseconds over one trajectory's rendered frames: update (median and mean),
-    the fixed and the enlarging (24 m at most) egocentric image, and frame_text (medians)."""
+    the fixed, the enlarging (24 m at most) and the horizon-ringed (4 px) egocentric image, and
+    frame_text (medians)."""
     from lerobot_muvla.mapping.facts import view_radius_m
     from lerobot_muvla.mapping.text import frame_text
     from lerobot_muvla.sim.render import Renderer
@@ -54,11 +55,12 @@ def time_mapper(house, world_poses: np.ndarray, image_size: int = 128) -> dict[s
     mapper = SemanticMapper(1, image_height=image_size, image_width=image_size)
     mapper.update(frames[0][0][None], frames[0][1][None], poses[:1])  # compile / load caches
     mapper.reset()
-    ego, enlarging = EgoMapRenderer(), EgoMapRenderer(crop_max_m=24.0)
+    ego, enlarging, ringed = EgoMapRenderer(), EgoMapRenderer(crop_max_m=24.0), EgoMapRenderer(horizon_px=4)
     ego(mapper)
     enlarging(mapper)
+    ringed(mapper)
     radius = view_radius_m(ego.crop_m)
-    times, ego_times, enlarging_times, text_times = [], [], [], []
+    times, ego_times, enlarging_times, ring_times, text_times = [], [], [], [], []
     for (depth, sem), pose in zip(frames, poses, strict=True):
         t0 = time.perf_counter()
         mapper.update(depth[None], sem[None], pose[None])
@@ -69,15 +71,19 @@ def time_mapper(house, world_poses: np.ndarray, image_size: int = 128) -> dict[s
         t3 = time.perf_counter()
         frame_text(mapper, 0, goal="chair", view_radius=radius)
         t4 = time.perf_counter()
+        ringed(mapper)
+        t5 = time.perf_counter()
         times.append(t1 - t0)
         ego_times.append(t2 - t1)
         enlarging_times.append(t3 - t2)
         text_times.append(t4 - t3)
+        ring_times.append(t5 - t4)
     return {
         "update_ms": float(np.median(times) * 1e3),
         "update_ms_mean": float(np.mean(times) * 1e3),
         "egomap_ms": float(np.median(ego_times) * 1e3),
         "egomap_enlarging_ms": float(np.median(enlarging_times) * 1e3),
+        "egomap_horizon_ms": float(np.median(ring_times) * 1e3),
         "frame_text_ms": float(np.median(text_times) * 1e3),
     }
 
@@ -91,7 +97,7 @@ def run_mapping_benchmark(
 ) -> dict:
     """Speed and accuracy of the semantic map; see docs/mapping.md for the metric definitions.
 
-    Returns update_ms, egomap_ms, egomap_enlarging_ms, frame_text_ms (medians), obstacle_iou,
+    Returns update_ms, egomap_ms, egomap_enlarging_ms, egomap_horizon_ms, frame_text_ms (medians), obstacle_iou,
     explored_iou, category_recall (means over episodes; recall pooled over all seen instances),
     plus details per episode.
     """
@@ -126,6 +132,7 @@ def run_mapping_benchmark(
         "update_ms": float(np.median(timed["update_ms"])),
         "egomap_ms": float(np.median(timed["egomap_ms"])),
         "egomap_enlarging_ms": float(np.median(timed["egomap_enlarging_ms"])),
+        "egomap_horizon_ms": float(np.median(timed["egomap_horizon_ms"])),
         "frame_text_ms": float(np.median(timed["frame_text_ms"])),
         "obstacle_iou": float(np.mean([e["obstacle_iou"] for e in episodes])),
         "explored_iou": float(np.mean([e["explored_iou"] for e in episodes])),

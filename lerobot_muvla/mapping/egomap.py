@@ -13,6 +13,15 @@ the explored area, in steps of half ``crop_m``, to the smallest side whose inscr
 every explored cell (at most ``crop_max_m``), so that frontiers far from the agent stay in view.
 Wherever a pixel spans more than two cells (an enlarged crop, or a fixed one wider than 12.8 m at
 128 px) the samples per pixel grow with the scale, so that one-cell walls still show.
+
+With ``horizon_px`` > 0 the image's outermost ``horizon_px`` pixels are a **horizon ring**: a coarse
+view of what lies beyond the crop, by bearing. Each of HORIZON_BINS bearings around the agent is
+drawn in HORIZON_GOAL_COLOR where the goal category is mapped beyond the crop in that bearing (when
+the goal is marked), else in a green whose brightness falls with the distance to the nearest frontier
+cluster beyond the crop there (HORIZON_NEAR_COLOR just past the edge, HORIZON_FAR_COLOR from
+HORIZON_FAR_M on), else HORIZON_EMPTY_COLOR. Why: the explorers leave a finished room for the
+nearest frontier, which is often beyond the 4 m the crop shows, while a wider crop halves the
+scale the STOP is learnt at; the ring gives the direction and keeps the local view as it is.
 """
 
 from __future__ import annotations
@@ -24,10 +33,23 @@ from numba import njit
 
 from lerobot_muvla.constants import CATEGORY_INDEX, CELL_SIZE
 from lerobot_muvla.mapping.palette import AGENT_COLOR, GOAL_COLOR, PALETTE
-from lerobot_muvla.mapping.projection import LABEL_CATEGORY0, label_layer
+from lerobot_muvla.mapping.projection import (
+    LABEL_CATEGORY0,
+    LABEL_EXPLORED,
+    LABEL_TRAJECTORY,
+    LABEL_UNEXPLORED,
+    label_layer,
+)
 
 DEFAULT_CROP_M = 8.0
 DEFAULT_IMAGE_SIZE = 128
+HORIZON_BINS = 32  # bearings of the horizon ring (11.25 degrees each)
+HORIZON_FAR_M = 16.0  # a frontier this far (or farther) gets the ring's faintest green
+HORIZON_MIN_FRONTIER_CELLS = 10  # 0.5 m: smaller clusters are gaps in the free-space fill
+HORIZON_EMPTY_COLOR = (0, 0, 0)
+HORIZON_NEAR_COLOR = (0, 255, 0)
+HORIZON_FAR_COLOR = (0, 80, 0)
+HORIZON_GOAL_COLOR = GOAL_COLOR
 
 
 @njit(cache=True)
@@ -111,6 +133,67 @@ def _explored_radius_cells(labels, r0, r1, c0, c1, row, col):
     return math.sqrt(best)
 
 
+@njit(cache=True)
+def _horizon_bins(frontier, labels, goal_code, r0, c0, row, col, yaw, half_cells, n_bins):
+    """Per bearing bin, beyond the crop (a square of half side half_cells around (row, col), turned
+    by yaw): the distance (cells) to the nearest frontier cell (inf: none) and whether a cell of
+    label goal_code lies there (goal_code < 0: no goal). frontier is a mask of labels[r0:, c0:]."""
+    dist = np.full(n_bins, np.inf)
+    goal = np.zeros(n_bins, np.bool_)
+    c = math.cos(yaw)
+    s = math.sin(yaw)
+    h, w = frontier.shape
+    for i in range(h):
+        dy = r0 + i + 0.5 - row
+        for j in range(w):
+            f = frontier[i, j]
+            g = goal_code >= 0 and labels[r0 + i, c0 + j] == goal_code
+            if not (f or g):
+                continue
+            dx = c0 + j + 0.5 - col
+            fwd = dx * c + dy * s
+            left = -dx * s + dy * c
+            if max(abs(fwd), abs(left)) <= half_cells:
+                continue
+            b = int((math.atan2(left, fwd) + math.pi) / (2.0 * math.pi) * n_bins) % n_bins
+            if f:
+                d = math.sqrt(dx * dx + dy * dy)
+                if d < dist[b]:
+                    dist[b] = d
+            if g:
+                goal[b] = True
+    return dist, goal
+
+
+def _frontier_clusters(region: np.ndarray, min_cells: int) -> np.ndarray:
+    """Frontier cells of a label region (explored free cells 4-adjacent to unexplored ones) in
+    8-connected clusters of at least min_cells, as a bool mask (agents/frontier.py, without the
+    agent's traversability: the ring shows where the unexplored space opens, not a plan)."""
+    import cv2
+
+    free = (region == LABEL_EXPLORED) | (region == LABEL_TRAJECTORY)
+    unknown = (region == LABEL_UNEXPLORED).astype(np.uint8)
+    cross = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)
+    near = cv2.dilate(unknown, cross, borderType=cv2.BORDER_CONSTANT, borderValue=1) > 0
+    mask = (free & near).astype(np.uint8)
+    n, ids, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    big = stats[:, cv2.CC_STAT_AREA] >= min_cells
+    big[0] = False
+    return big[ids]
+
+
+def ring_layout(size: int, width_px: int, n_bins: int = HORIZON_BINS) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of the horizon ring's pixels and each one's bearing bin (the bins of
+    _horizon_bins: bearing atan2(left, forward) from -pi, heading up, the agent's left on the left)."""
+    v, u = np.mgrid[0:size, 0:size]
+    edge = np.minimum(np.minimum(u, v), np.minimum(size - 1 - u, size - 1 - v))
+    rows, cols = np.nonzero(edge < width_px)
+    centre = size / 2.0
+    fwd, left = centre - (rows + 0.5), centre - (cols + 0.5)
+    bins = ((np.arctan2(left, fwd) + np.pi) / (2 * np.pi) * n_bins).astype(np.int64) % n_bins
+    return (rows, cols), bins
+
+
 def enlarged_crop_m(radius_m: float, crop_m: float, crop_max_m: float) -> float:
     """The enlarging crop's side for an explored radius: crop_m plus whole steps of crop_m / 2
     until its inscribed disc (side / 2) holds radius_m, at most crop_max_m (crop_m when that is
@@ -133,11 +216,14 @@ class EgoMapRenderer:
         supersample: int = 1,
         draw_agent: bool = True,
         crop_max_m: float = 0.0,
+        horizon_px: int = 0,
     ):
         if crop_m <= 0 or size < 8 or supersample < 1:
             raise ValueError(
                 f"need crop_m > 0, size >= 8, supersample >= 1; got {crop_m}, {size}, {supersample}"
             )
+        if not 0 <= horizon_px < size // 4:
+            raise ValueError(f"horizon_px must be in [0, {size // 4}) for a {size} px image, got {horizon_px}")
         if crop_max_m and crop_max_m < crop_m:
             raise ValueError(f"crop_max_m must be 0 (a fixed crop) or >= crop_m={crop_m}, got {crop_max_m}")
         self.crop_m = float(crop_m)
@@ -149,6 +235,8 @@ class EgoMapRenderer:
         self.palette = PALETTE.copy()
         self.arrow = arrow_mask(self.size) if draw_agent else np.zeros((self.size, self.size), bool)
         self.arrow_color = np.array(AGENT_COLOR, np.uint8)
+        self.horizon_px = int(horizon_px)
+        self._ring = ring_layout(self.size, self.horizon_px) if self.horizon_px else None
 
     @property
     def enlarging(self) -> bool:
@@ -183,10 +271,12 @@ class EgoMapRenderer:
         out: np.ndarray | None = None,
         goal: str | None = None,
         crop_m: float | None = None,
+        bounds: tuple[int, int, int, int] | None = None,
     ) -> np.ndarray:
         """labels (M, M) uint8 drawing labels, pose (3,) episode frame -> (size, size, 3) uint8;
         with ``goal`` (a category name) that category's cells are drawn in GOAL_COLOR. ``crop_m``
-        (default: crop_for the map) is the side shown."""
+        (default: crop_for the map) is the side shown; ``bounds`` (row0, row1, col0, col1), a box
+        holding every mapped cell, only speeds up the horizon ring."""
         labels = np.asarray(labels)
         if labels.ndim != 2 or labels.shape[0] != labels.shape[1]:
             raise ValueError(f"labels must be a square (M, M) array, got shape {labels.shape}")
@@ -214,7 +304,38 @@ class EgoMapRenderer:
             self.arrow_color,
             out,
         )
+        if self._ring is not None:
+            self.draw_horizon(labels, pose, out, goal, float(crop_m), bounds)
         return out
+
+    def draw_horizon(
+        self,
+        labels: np.ndarray,
+        pose: np.ndarray,
+        out: np.ndarray,
+        goal: str | None,
+        crop_m: float,
+        bounds: tuple[int, int, int, int] | None = None,
+    ) -> None:
+        """Paint the horizon ring (module docstring) into out, in place."""
+        m = labels.shape[0]
+        r0, r1, c0, c1 = (0, m, 0, m) if bounds is None else bounds
+        r0, r1, c0, c1 = max(r0 - 1, 0), min(r1 + 1, m), max(c0 - 1, 0), min(c1 + 1, m)
+        frontier = _frontier_clusters(labels[r0:r1, c0:c1], HORIZON_MIN_FRONTIER_CELLS)
+        goal_code = -1 if goal is None else LABEL_CATEGORY0 + CATEGORY_INDEX[goal]
+        half = m // 2
+        dist, goal_bins = _horizon_bins(
+            frontier, labels, goal_code, r0, c0, pose[1] / self.cell_size + half,
+            pose[0] / self.cell_size + half, pose[2], crop_m / 2.0 / self.cell_size, HORIZON_BINS,
+        )  # fmt: skip
+        near_m = crop_m / 2.0
+        t = np.clip((dist * self.cell_size - near_m) / max(HORIZON_FAR_M - near_m, 1e-6), 0.0, 1.0)
+        near, far = np.array(HORIZON_NEAR_COLOR, np.float64), np.array(HORIZON_FAR_COLOR, np.float64)
+        colors = np.where(np.isfinite(dist)[:, None], near + (far - near) * np.nan_to_num(t)[:, None],
+                          np.array(HORIZON_EMPTY_COLOR, np.float64))  # fmt: skip
+        colors[goal_bins] = HORIZON_GOAL_COLOR
+        (rows, cols), bins = self._ring
+        out[rows, cols] = np.round(colors[bins]).astype(np.uint8)
 
     def render_map(
         self, semantic_map: np.ndarray, pose: np.ndarray, visited: np.ndarray | None = None
@@ -237,7 +358,8 @@ class EgoMapRenderer:
             traj = mapper._poses[b]
             pose = np.asarray(traj[-1] if traj else (0.0, 0.0, 0.0), np.float64)
             labels = mapper.labels[b]
-            crop = self.crop_for(labels, pose, mapper.bounds(b) if traj else None)
+            bounds = mapper.bounds(b) if traj else None
+            crop = self.crop_for(labels, pose, bounds)
             self.last_crop_m[b] = crop
-            self.render_labels(labels, pose, out[i], goals[i], crop)
+            self.render_labels(labels, pose, out[i], goals[i], crop, bounds)
         return out

@@ -87,6 +87,17 @@ def enlarging_strip(
     return _two_row_strip(pairs)
 
 
+def horizon_strip(house_seed: int = 0, every: int = 25, image_size: int = 128, horizon_px: int = 4) -> np.ndarray:
+    """Two rows (the plain 8 m crop over the same crop with its horizon ring) every ``every`` steps
+    of the shortest-path walk of episode_strip."""
+    plain, ringed = EgoMapRenderer(size=image_size), EgoMapRenderer(size=image_size, horizon_px=horizon_px)
+    pairs = [
+        (_label(plain(mapper)[0], f"t={t}"), ringed(mapper)[0])
+        for t, _, mapper in _mapped_walk(house_seed, every, image_size)
+    ]
+    return _two_row_strip(pairs)
+
+
 def topdown_comparison(house_seed: int = 0, scale: int = 2) -> np.ndarray:
     """Global map beside the ground truth of the same episode (map frame, +y down)."""
     from lerobot_muvla.sim.houses import generate_house
@@ -123,9 +134,11 @@ def main(argv: list[str] | None = None) -> None:
     _save_png(out / "mapping_legend.png", legend_image())
     _save_png(out / "mapping_strip.png", episode_strip(args.house, args.every))
     _save_png(out / "mapping_enlarging_crop.png", enlarging_strip(args.house, args.every))
+    _save_png(out / "mapping_horizon_ring.png", horizon_strip(args.house, args.every))
     _save_png(out / "mapping_topdown.png", topdown_comparison(args.house))
     print(
-        f"wrote mapping_legend.png, mapping_strip.png, mapping_enlarging_crop.png, mapping_topdown.png to {out}"
+        "wrote mapping_legend.png, mapping_strip.png, mapping_enlarging_crop.png, mapping_horizon_ring.png, "
+        f"mapping_topdown.png to {out}"
     )
 
 
