@@ -23,6 +23,7 @@ SHIPPED = "muvla_shipped"
 EXPLORERS = (("FBE", "fbe"), ("L3MVN-style", "l3mvn"))  # the shipped navigator's demonstrators
 FLOOR_SPLIT = "val"
 FLOOR = (("success", "SR", 0.5), ("spl", "SPL", 0.25))  # the navigator's floor on val
+FLOOR_TEXT = " and ".join(f"{label} ≥ {bound:g}" for _, label, bound in FLOOR) + f" on {FLOOR_SPLIT}"
 NOT_RUN = "not run (no OUT/eval/SPLIT/muvla_shipped: the profile's eval.checkpoints entry `shipped`)\n"
 
 
@@ -42,12 +43,10 @@ def floor_lines(tree: OutTree) -> list[str]:
     on SR and SPL on every split), each read from the evaluations, with the paired differences."""
     mine = tree.eval(FLOOR_SPLIT, SHIPPED)
     if mine is None:
-        return [f"- **The floor (SR ≥ 0.5 and SPL ≥ 0.25 on {FLOOR_SPLIT}): not evaluable** (not run)"]
+        return [f"- **The floor ({FLOOR_TEXT}): not evaluable** (not run)"]
     met = all(mine.value(m) >= bound for m, _, bound in FLOOR)
     values = " and ".join(f"{label} {mine.value(m):.3f}" for m, label, _ in FLOOR)
-    lines = [
-        f"- **The floor (SR ≥ 0.5 and SPL ≥ 0.25 on {FLOOR_SPLIT}): {'met' if met else 'not met'}** ({values})"
-    ]
+    lines = [f"- **The floor ({FLOOR_TEXT}): {'met' if met else 'not met'}** ({values})"]
     comps, missing = [], []
     for split in EVAL_SPLITS:
         a = tree.eval(split, SHIPPED)
@@ -68,8 +67,12 @@ def floor_lines(tree: OutTree) -> list[str]:
     lines.append(f"- **The goal (at or above FBE and L3MVN-style on SR and SPL, every split): "
                  f"{'met' if held else 'not met'}**")  # fmt: skip
     for split, label, metric_label, c in comps:
-        lines.append(f"  - {split} {metric_label}: shipped {c.a_value:.3f}, {label} {c.b_value:.3f} "
-                     f"(paired {c.diff:+.3f} ± {c.se:.3f})")  # fmt: skip
+        pair = (
+            "not paired: fewer than 2 common episodes"
+            if c.diff is None
+            else f"paired {c.diff:+.3f} ± {c.se:.3f}"
+        )
+        lines.append(f"  - {split} {metric_label}: shipped {c.a_value:.3f}, {label} {c.b_value:.3f} ({pair})")
     return lines
 
 
