@@ -37,7 +37,6 @@ class MapConfig:
             raise ValueError(
                 f"MapConfig crop_max_m={self.crop_max_m} must be 0 (a fixed crop) or >= crop_m={self.crop_m}"
             )
-
         if not 0 <= self.horizon_px < self.image_size // 4:
             raise ValueError(
                 f"MapConfig horizon_px={self.horizon_px} must be in [0, {self.image_size // 4}) "
