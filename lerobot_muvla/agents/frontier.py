@@ -1,9 +1,8 @@
-"""Frontiers on the semantic map: explored free cells next to unexplored ones, in clusters.
+"""Frontiers on the semantic map, as the explorers' goals: explored free cells next to unexplored ones.
 
 A frontier cell is explored, not an obstacle, traversable for the agent (so it can be driven to)
-and 4-adjacent to an unexplored cell. Cells are grouped into 8-connected clusters; clusters
-smaller than a minimum size are dropped because they are mostly gaps in the free-space fill
-(shadows behind furniture legs, between rays) rather than openings into new space.
+and 4-adjacent to an unexplored cell; cells are grouped into 8-connected clusters of a minimum size
+(the rule and its reasons: mapping/frontiers.py).
 """
 
 from __future__ import annotations
@@ -15,9 +14,8 @@ import numpy as np
 
 from lerobot_muvla.agents import planner
 from lerobot_muvla.constants import CATEGORIES
-
-# 0.5 m of frontier: a doorway seen from the side shows at least this much.
-DEFAULT_MIN_FRONTIER_CELLS = 10
+from lerobot_muvla.mapping.frontiers import MIN_FRONTIER_CELLS as DEFAULT_MIN_FRONTIER_CELLS
+from lerobot_muvla.mapping.frontiers import frontier_cells, frontier_clusters
 
 
 @dataclass(frozen=True)
@@ -40,17 +38,15 @@ def frontier_mask(
     free = explored & (obstacle == 0)
     if traversible is not None:
         free &= traversible
-    unknown = (~explored).astype(np.uint8)
-    cross = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)
-    near_unknown = cv2.dilate(unknown, cross, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
-    return free & near_unknown
+    return frontier_cells(free, ~explored)
 
 
 def cluster_frontiers(mask: np.ndarray, min_cells: int = DEFAULT_MIN_FRONTIER_CELLS) -> list[Frontier]:
     """8-connected clusters of a frontier mask with at least min_cells cells, largest first."""
-    n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    keep = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= min_cells]
-    if not keep:
+    labels, big, centroids = frontier_clusters(mask, min_cells)
+    n = len(big)
+    keep = np.flatnonzero(big)
+    if not len(keep):
         return []
     rows, cols = np.nonzero(labels)
     ids = labels[rows, cols]

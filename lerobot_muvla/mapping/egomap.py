@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit
 
 from lerobot_muvla.constants import CATEGORY_INDEX, CELL_SIZE
+from lerobot_muvla.mapping.frontiers import frontier_cells, frontier_clusters
 from lerobot_muvla.mapping.palette import AGENT_COLOR, GOAL_COLOR, PALETTE
 from lerobot_muvla.mapping.projection import (
     LABEL_CATEGORY0,
@@ -45,7 +46,6 @@ DEFAULT_CROP_M = 8.0
 DEFAULT_IMAGE_SIZE = 128
 HORIZON_BINS = 32  # bearings of the horizon ring (11.25 degrees each)
 HORIZON_FAR_M = 16.0  # a frontier this far (or farther) gets the ring's faintest green
-HORIZON_MIN_FRONTIER_CELLS = 10  # 0.5 m: smaller clusters are gaps in the free-space fill
 HORIZON_EMPTY_COLOR = (0, 0, 0)
 HORIZON_NEAR_COLOR = (0, 255, 0)
 HORIZON_FAR_COLOR = (0, 80, 0)
@@ -165,21 +165,14 @@ def _horizon_bins(frontier, labels, goal_code, r0, c0, row, col, yaw, half_cells
     return dist, goal
 
 
-def _frontier_clusters(region: np.ndarray, min_cells: int) -> np.ndarray:
-    """Frontier cells of a label region (explored free cells 4-adjacent to unexplored ones) in
-    8-connected clusters of at least min_cells, as a bool mask (agents/frontier.py, without the
-    agent's traversability: the ring shows where the unexplored space opens, not a plan)."""
-    import cv2
-
+def _frontier_clusters(region: np.ndarray) -> np.ndarray:
+    """Bool mask of a label region's frontier clusters (mapping/frontiers.py; outside the region
+    counts as unexplored, and there is no traversability: the ring shows where the unexplored space
+    opens, not a plan)."""
     free = (region == LABEL_EXPLORED) | (region == LABEL_TRAJECTORY)
-    unknown = (region == LABEL_UNEXPLORED).astype(np.uint8)
-    cross = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)
-    near = cv2.dilate(unknown, cross, borderType=cv2.BORDER_CONSTANT, borderValue=1) > 0
-    mask = (free & near).astype(np.uint8)
-    n, ids, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    big = stats[:, cv2.CC_STAT_AREA] >= min_cells
-    big[0] = False
-    return big[ids]
+    mask = frontier_cells(free, region == LABEL_UNEXPLORED, outside_unknown=True)
+    labels, keep, _ = frontier_clusters(mask)
+    return keep[labels]
 
 
 def ring_layout(size: int, width_px: int, n_bins: int = HORIZON_BINS) -> tuple[np.ndarray, np.ndarray]:
@@ -321,7 +314,7 @@ class EgoMapRenderer:
         m = labels.shape[0]
         r0, r1, c0, c1 = (0, m, 0, m) if bounds is None else bounds
         r0, r1, c0, c1 = max(r0 - 1, 0), min(r1 + 1, m), max(c0 - 1, 0), min(c1 + 1, m)
-        frontier = _frontier_clusters(labels[r0:r1, c0:c1], HORIZON_MIN_FRONTIER_CELLS)
+        frontier = _frontier_clusters(labels[r0:r1, c0:c1])
         goal_code = -1 if goal is None else LABEL_CATEGORY0 + CATEGORY_INDEX[goal]
         half = m // 2
         dist, goal_bins = _horizon_bins(
