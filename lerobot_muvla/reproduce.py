@@ -79,6 +79,7 @@ class CollectSpec:
     mix: str | None = None
     workers: int | None = None
     mark_goal: bool = False  # collect.py --mark-goal (the navigator's demonstrations)
+    map_horizon_px: int = 0  # collect.py --map-horizon-px (the navigator's horizon ring)
 
     def houses(self) -> range:
         return range(self.first_house, self.first_house + -(-self.episodes // self.episodes_per_house))
@@ -184,6 +185,7 @@ def _collect_spec(path: Path, section: str, data, mix_default: str | None = None
         mix=r.get("mix", str, mix_default),
         workers=r.get("workers", int, None, minimum=1),
         mark_goal=r.get("mark_goal", bool, False),
+        map_horizon_px=r.get("map_horizon_px", int, 0, minimum=0),
     )
 
 
@@ -530,6 +532,8 @@ class Plan:
             cmd += ["--workers", spec.workers]
         if spec.mark_goal:
             cmd += ["--mark-goal"]
+        if spec.map_horizon_px:
+            cmd += ["--map-horizon-px", spec.map_horizon_px]
         return cmd
 
     def _build_cmd(self, traj: Path, out: Path, *extra) -> list:

@@ -38,9 +38,10 @@ def test_dry_run_full_profile_lists_every_step(tmp_path, capsys):
         assert f"eval/{split}/muvla_navigator: would run" in text
     for split in ("val", "val_open_plan"):
         assert f"eval/{split}/muvla_full: would run" in text
-    # The navigator: its own explorer demonstrations with the goal marked, stage 2 only, evaluated
-    # from the checkpoint of its DAgger round.
-    assert "--mix fbe=0.5,l3mvn=0.5 --episodes-per-house 10 --first-house 0 --mark-goal" in text
+    # The navigator: its own explorer demonstrations with the goal marked and the horizon ring,
+    # stage 2 only, evaluated from the checkpoint of its DAgger round.
+    navigator_collect = "--mix fbe=0.5,l3mvn=0.5 --episodes-per-house 10 --first-house 0 --mark-goal"
+    assert navigator_collect + " --map-horizon-px 4" in text
     assert "/stages/navigator --stages stage2" in text
     assert (
         "--checkpoint " + str(tmp_path / "full" / "runs" / "navigator" / "dagger" / "round1" / "train")
@@ -239,6 +240,8 @@ def test_profile_errors_name_the_key(tmp_path):
         R.load_profile(_profile(tmp_path, heldout={"episodes": 2, "first_house": 1, "episodes_per_house": 2}))
     with pytest.raises(R.ProfileError, match=r"eval.episodes = 0: must be >= 1"):
         R.load_profile(_profile(tmp_path, eval={"episodes": 0}))
+    with pytest.raises(R.ProfileError, match=r"collect.map_horizon_px = -1: must be >= 0"):
+        R.load_profile(_profile(tmp_path, collect={"episodes": 4, "map_horizon_px": -1}))
     with pytest.raises(R.ProfileError, match=r"report.notes \['docs/notes/nowhere.md'\]: no such file"):
         R.load_profile(_profile(tmp_path, report={"notes": ["docs/notes/nowhere.md"]}))
     with pytest.raises(R.ProfileError, match=r"report.notes = 'docs/notes/navigator.md': expected list"):

@@ -32,6 +32,10 @@ def test_layout_size_and_settings():
         config["map_encoder"] == stage2["map_encoder"]
         and config["train_map_encoder"] == stage2["train_map_encoder"]
     )
+    # its map images are the ones `make reproduce` collects the navigator's demonstrations with
+    profile = json.loads((SHIPPED.parents[1] / "policies" / "reproduce.json").read_text())
+    assert config["map_horizon_px"] == profile["navigator"]["collect"]["map_horizon_px"] == 4
+    assert config["map_crop_m"] == 8.0 and not config["map_crop_max_m"]
     for p in SHIPPED.glob("*.json"):
         assert "/work/" not in p.read_text() and "/root/" not in p.read_text(), p
 
