@@ -56,3 +56,16 @@ def test_it_acts_in_the_simulator():
         if terminated or truncated:
             break
     assert set(actions) <= {0, 1, 2, 3} and len(actions) >= 1
+
+
+def test_map_overrides_reach_the_online_map():
+    from lerobot_muvla.eval.policy_agent import PolicyAgent
+
+    def map_settings(agent):
+        (step,) = [s for s in agent.preprocessor.steps if hasattr(s, "map_settings")]
+        return step.map_settings
+
+    # the saved processor's settings by default; a --policy.map_* override changes the images too
+    assert map_settings(PolicyAgent(SHIPPED))["horizon_px"] == 4
+    overridden = PolicyAgent(SHIPPED, overrides={"map_horizon_px": "0"})
+    assert overridden.policy.config.map_horizon_px == 0 and map_settings(overridden)["horizon_px"] == 0

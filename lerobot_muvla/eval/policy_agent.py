@@ -161,10 +161,13 @@ class PolicyAgent:
         torch.manual_seed(seed)
         self.policy = get_policy_class(config.type).from_pretrained(self.path, config=config)
         self.policy.eval()
+        step_overrides = {"device_processor": {"device": device}}
+        if any(key.startswith("map_") for key in overrides or {}) and hasattr(config, "map_settings"):
+            # the online map step is rebuilt from the settings it was saved with, not from the
+            # config: a --policy.map_* override reaches the map images only through it
+            step_overrides["muvla/online_map"] = {"map_settings": config.map_settings()}
         self.preprocessor, self.postprocessor = make_pre_post_processors(
-            config,
-            pretrained_path=str(self.path),
-            preprocessor_overrides={"device_processor": {"device": device}},
+            config, pretrained_path=str(self.path), preprocessor_overrides=step_overrides
         )
         self.name = f"policy:{config.type}"
         self._task = ""
