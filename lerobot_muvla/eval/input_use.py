@@ -6,9 +6,13 @@ real inputs and with one input replaced: the RGB frames (history included) or th
 (zeros) or shuffled (every sample gets another sample's), or the instruction shuffled (another
 sample's goal). A policy trained on maps with the goal marked (``map_mark_goal``) is also scored
 with the mark taken off (``goal_unmarked``: the goal's cells back in their category colour), which
-tells whether it acts on the marked goal. An input the policy relies on costs accuracy when it is taken away; one it ignores
-costs nothing. An ObjectNav policy that ignores the map has no memory beyond its three history
-frames, and one that ignores the instruction searches for every goal alike.
+tells whether it acts on the marked goal. One trained with the horizon ring (``map_horizon_px``) is
+scored with the ring blanked (``ring_blank``: black, what the ring shows when nothing lies beyond
+the crop) and with another sample's ring (``ring_shuffled``), the crop inside left as it is. An
+input the policy relies on costs accuracy when it is taken away; one it ignores costs nothing
+(``first_action_changed``: the share of samples whose greedy first action changes at all). An
+ObjectNav policy that ignores the map has no memory beyond its three history frames, and one that
+ignores the instruction searches for every goal alike.
 
     python -m lerobot_muvla.eval.input_use --checkpoint CKPT --dataset DATA/stage2 --samples 400 --json
 """
@@ -27,8 +31,32 @@ from lerobot_muvla.data.features import FPS
 
 CONDITIONS = (
     "real", "rgb_blank", "rgb_shuffled", "map_blank", "map_shuffled", "instruction_shuffled", "goal_unmarked",
+    "ring_blank", "ring_shuffled",
 )  # fmt: skip
-MAP_CONDITIONS = ("map_blank", "map_shuffled", "goal_unmarked")
+MAP_CONDITIONS = ("map_blank", "map_shuffled", "goal_unmarked", "ring_blank", "ring_shuffled")
+RING_CONDITIONS = ("ring_blank", "ring_shuffled")
+
+
+def ring_mask(size: int, width_px: int):
+    """(size, size) bool tensor of the horizon ring's pixels in a size-pixel map image (the ring's
+    geometry is egomap.ring_layout's)."""
+    import torch
+
+    from lerobot_muvla.mapping.egomap import ring_layout
+
+    mask = torch.zeros(size, size, dtype=torch.bool)
+    (rows, cols), _ = ring_layout(size, width_px)
+    mask[torch.from_numpy(rows), torch.from_numpy(cols)] = True
+    return mask
+
+
+def replace_ring(maps, source, mask):
+    """maps (..., 3, S, S) with the ring pixels (mask) taken from source (a tensor of the same
+    shape, or a number for every ring pixel); the crop inside is left as it is."""
+    import torch
+
+    source = torch.as_tensor(source, dtype=maps.dtype).expand_as(maps)
+    return torch.where(mask, source, maps)
 
 
 def unmark_goal(maps, tasks):
@@ -102,11 +130,22 @@ def evaluate(policy, preprocessor, dataset, n_samples: int = 400, seed: int = 0,
     perm = torch.from_numpy(derangement(len(indices), seed + 1))
     items = [dataset[i] for i in tqdm(indices, desc="samples", disable=not progress, file=sys.stderr)]
     marked = getattr(policy.config, "map_mark_goal", False)
+    ring_px = getattr(policy.config, "map_horizon_px", 0)
     conditions = [
         c
         for c in CONDITIONS
-        if (policy.config.use_map or c not in MAP_CONDITIONS) and (marked or c != "goal_unmarked")
+        if (policy.config.use_map or c not in MAP_CONDITIONS)
+        and (marked or c != "goal_unmarked")
+        and (ring_px or c not in RING_CONDITIONS)
     ]
+    ring, extra = None, {}
+    if "ring_blank" in conditions:
+        size = items[0][MAP_KEY].shape[-1]
+        ring = ring_mask(size, max(1, round(ring_px * size / policy.config.map_image_size)))
+        # a ring condition that changes nothing means little on frames whose ring is dark anyway
+        current = [it[MAP_KEY][-1] if it[MAP_KEY].dim() == 4 else it[MAP_KEY] for it in items]
+        lit = [bool((m[..., ring] > 0).any()) for m in current]
+        extra["ring_lit_share"] = round(sum(lit) / len(lit), 4)
     outputs: dict[str, list] = {c: [] for c in conditions}
     targets, pads = [], []
     for start in tqdm(range(0, len(items), batch_size), desc="score", disable=not progress, file=sys.stderr):
@@ -128,6 +167,10 @@ def evaluate(policy, preprocessor, dataset, n_samples: int = 400, seed: int = 0,
                 batch["task"] = [it["task"] for it in other]
             elif cond == "goal_unmarked":
                 batch[MAP_KEY] = unmark_goal(raw[MAP_KEY], raw["task"])
+            elif cond == "ring_blank":
+                batch[MAP_KEY] = replace_ring(raw[MAP_KEY], 0.0, ring)
+            elif cond == "ring_shuffled":
+                batch[MAP_KEY] = replace_ring(raw[MAP_KEY], torch.stack([it[MAP_KEY] for it in other]), ring)
             logits, actions, pad = policy.action_logits(preprocessor(batch))
             outputs[cond].append(logits)
             if cond == "real":
@@ -135,12 +178,26 @@ def evaluate(policy, preprocessor, dataset, n_samples: int = 400, seed: int = 0,
                 pads.append(pad)
     target = torch.cat(targets)
     pad = None if pads[0] is None else torch.cat(pads)
-    scores = {c: action_scores(torch.cat(v), target, pad) for c, v in outputs.items()}
+    all_logits = {c: torch.cat(v) for c, v in outputs.items()}
+    scores = {c: action_scores(v, target, pad) for c, v in all_logits.items()}
     real = scores["real"]
     drops = {
         c: round(real["action_accuracy"] - s["action_accuracy"], 4) for c, s in scores.items() if c != "real"
     }
-    return {"n_samples": len(indices), "conditions": scores, "accuracy_drop": drops}
+    # more sensitive than the accuracy drop: how often the greedy first action differs at all
+    first = all_logits["real"][:, 0].argmax(-1)
+    changed = {
+        c: round(float((v[:, 0].argmax(-1) != first).float().mean()), 4)
+        for c, v in all_logits.items()
+        if c != "real"
+    }
+    return {
+        "n_samples": len(indices),
+        "conditions": scores,
+        "accuracy_drop": drops,
+        "first_action_changed": changed,
+        **extra,
+    }
 
 
 def build_parser() -> argparse.ArgumentParser:
