@@ -69,3 +69,28 @@ def test_map_overrides_reach_the_online_map():
     assert map_settings(PolicyAgent(SHIPPED))["horizon_px"] == 4
     overridden = PolicyAgent(SHIPPED, overrides={"map_horizon_px": "0"})
     assert overridden.policy.config.map_horizon_px == 0 and map_settings(overridden)["horizon_px"] == 0
+
+
+def test_its_recorded_rows_match_their_summaries():
+    """docs/notes/rows: the shipped checkpoint's muvla-eval rows on the tuning sets, which arms are
+    compared with, and on val; each summary is the mean of its rows, and no machine path is in them."""
+    rows_root = SHIPPED.parents[1] / "docs" / "notes" / "rows" / "muvla_objectnav"
+    sizes = {"tune200": 200, "tune200b": 200, "tune200c": 200, "val": 500}
+    assert sorted(p.name for p in rows_root.iterdir() if p.is_dir()) == sorted(sizes)
+    seen = set()
+    for name, n in sizes.items():
+        folder = rows_root / name
+        rows = [json.loads(line) for line in (folder / "episodes.jsonl").read_text().splitlines()]
+        summary = json.loads((folder / "summary.json").read_text())
+        ids = {r["episode_id"] for r in rows}
+        assert len(rows) == len(ids) == summary["n_episodes"] == n and not ids & seen
+        seen |= ids
+        for key in ("success", "spl", "soft_spl", "distance_to_goal"):
+            assert abs(sum(r[key] for r in rows) / len(rows) - summary[key]) < 1e-9, (name, key)
+        assert summary["agent"] == "policy:muvla"
+        if name == "val":
+            assert summary["split"] == "val"
+        else:
+            assert summary["episode_file"].startswith("OUT/")
+        for text in ((folder / "episodes.jsonl").read_text(), (folder / "summary.json").read_text()):
+            assert "/work/" not in text and "/root/" not in text and "/home/" not in text, name
