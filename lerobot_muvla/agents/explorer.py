@@ -33,7 +33,7 @@ import numpy as np
 from scipy import ndimage
 
 from lerobot_muvla.agents import planner
-from lerobot_muvla.agents.frontier import DEFAULT_MIN_FRONTIER_CELLS, Frontier, extract_frontiers
+from lerobot_muvla.agents.frontier import Frontier, extract_frontiers
 from lerobot_muvla.agents.layers import (
     filter_visible,
     mark_close_obstacles,
@@ -51,6 +51,7 @@ from lerobot_muvla.constants import (
     FORWARD_STEP,
     TURN_ANGLE_DEG,
 )
+from lerobot_muvla.mapping.frontiers import MIN_FRONTIER_CELLS
 from lerobot_muvla.mapping.grid import CH_CATEGORY0, CH_EXPLORED, CH_OBSTACLE
 from lerobot_muvla.mapping.mapper import DEPTH_EPS, SemanticMapper, focal_length
 
@@ -67,7 +68,7 @@ class ExplorerConfig:
     replan_every: int = 6  # steps between replans (also on collision, new goal cells, deviation)
     lookahead_m: float = 1.0  # farthest path point steered at (its straight line must be free)
     heading_tolerance_deg: float = 16.0  # go forward when the target bearing is this close
-    min_frontier_cells: int = DEFAULT_MIN_FRONTIER_CELLS
+    min_frontier_cells: int = MIN_FRONTIER_CELLS
     frontier_reached_m: float = 0.35  # a long-term goal this close is reached: choose another
     stickiness_m: float = 2.5  # the current frontier's utility bonus (no dithering between two)
     progress_timeout: int = 40  # steps without getting closer to a target before it is blacklisted

@@ -14,8 +14,7 @@ import numpy as np
 
 from lerobot_muvla.agents import planner
 from lerobot_muvla.constants import CATEGORIES
-from lerobot_muvla.mapping.frontiers import MIN_FRONTIER_CELLS as DEFAULT_MIN_FRONTIER_CELLS
-from lerobot_muvla.mapping.frontiers import frontier_cells, frontier_clusters
+from lerobot_muvla.mapping.frontiers import MIN_FRONTIER_CELLS, frontier_cells, frontier_clusters
 
 
 @dataclass(frozen=True)
@@ -41,7 +40,7 @@ def frontier_mask(
     return frontier_cells(free, ~explored)
 
 
-def cluster_frontiers(mask: np.ndarray, min_cells: int = DEFAULT_MIN_FRONTIER_CELLS) -> list[Frontier]:
+def cluster_frontiers(mask: np.ndarray, min_cells: int = MIN_FRONTIER_CELLS) -> list[Frontier]:
     """8-connected clusters of a frontier mask with at least min_cells cells, largest first."""
     labels, big, centroids = frontier_clusters(mask, min_cells)
     n = len(big)
@@ -66,7 +65,7 @@ def extract_frontiers(
     explored: np.ndarray,
     obstacle: np.ndarray,
     traversible: np.ndarray | None = None,
-    min_cells: int = DEFAULT_MIN_FRONTIER_CELLS,
+    min_cells: int = MIN_FRONTIER_CELLS,
 ) -> list[Frontier]:
     """Frontier clusters of a map window (explored / obstacle channels, optional traversable mask)."""
     return cluster_frontiers(frontier_mask(explored, obstacle, traversible), min_cells)
